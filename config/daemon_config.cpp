@@ -466,7 +466,8 @@ void read_daemon(Section& s, DaemonSection& d, const CamerasConfig& cams, const 
   }
   d.socket_path = resolve(base_dir, s.str("socket_path", "/run/safetyd/control.sock"));
   d.reset_group = s.str("reset_group", "safetyd-operators");
-  d.recorder_folder = resolve(base_dir, s.str("recorder_folder", "/var/lib/safetyd/events"));
+  // Empty: no incident clips. The installed config (config/robot.toml) names the unit's StateDirectory.
+  d.recorder_folder = resolve(base_dir, s.str("recorder_folder", ""));
   d.recorder_seconds = s.num("recorder_seconds", "s", 5.0, {0.0, 60.0});
   d.status_period = s.millis("status_period_ms", 1000.0, {100.0, 60000.0});
   d.output_folder = resolve(base_dir, s.str("output_folder", ""));
@@ -476,7 +477,8 @@ void read_daemon(Section& s, DaemonSection& d, const CamerasConfig& cams, const 
     s.fail("socket_path", "the control socket path must have 1 to 107 characters");
   }
   if (d.reset_group.empty()) s.fail("reset_group", "a reset group is needed (who may release the interlock)");
-  const double frames = d.recorder_seconds * cams.fps * 2.0;
+  // The ring holds the history, one second after the trigger and one spare second (daemon/incident_writer.cpp).
+  const double frames = (d.recorder_seconds + 2.0) * cams.fps * 2.0;
   const double bytes = frames * cams.width * cams.height * 3.0;
   if (bytes > 2.0e9) {
     s.fail("recorder_seconds", "the recorder ring would need " + canon_double(bytes / 1e9) + " GB (limit 2 GB)");

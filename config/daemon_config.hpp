@@ -165,7 +165,7 @@ struct DaemonSection {
   std::vector<int> cpu_affinity;  // empty: no pinning
   std::string socket_path = "/run/safetyd/control.sock";
   std::string reset_group = "safetyd-operators";
-  std::string recorder_folder = "/var/lib/safetyd/events";
+  std::string recorder_folder;  // incident clips (STOP/FAULT); empty: none
   double recorder_seconds = 5.0;
   Duration status_period{};  // the one-line status print (and STATUS=)
   std::string output_folder;  // demo artefacts (annotated video, distance plot); empty: none

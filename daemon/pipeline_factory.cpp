@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <optional>
+#include <span>
 
 #include "config/scenario_loader.hpp"
 #include "daemon/stdout_sink.hpp"
@@ -17,6 +18,7 @@
 #include "drivers/gpio/gpiod_lines.hpp"
 #include "config/calibration_io.hpp"
 #include "daemon/demo_recorder.hpp"
+#include "daemon/incident_writer.hpp"
 #include "daemon/safety_wiring.hpp"
 #include "safety/monitor.hpp"
 #include "safety/person_chain.hpp"
@@ -126,6 +128,7 @@ class SafetyPipeline final : public Pipeline {
     bool monotonic_timestamps = true;
     Duration processing_deadline{};
     std::string description;
+    std::unique_ptr<IncidentWriter> incidents;  // daemon.recorder_folder: clips of every STOP/FAULT (may be null)
     std::unique_ptr<DemoRecorder> recorder;  // daemon.output_folder: demo artefacts (last: stopped first)
   };
 
@@ -243,6 +246,11 @@ class SafetyPipeline final : public Pipeline {
       if (!r.events.push_back(e)) ++r.events_dropped;
     }
     r.events_dropped += out.events_dropped;
+    if (p_.incidents && pair_ok) {
+      p_.incidents->offer(frames_[0].image, frames_[1].image, *p_.chain, out.decision,
+                          std::span<const safety::Event>(out.events.begin(), out.events.size()), captured,
+                          {frames_[0].sequence, frames_[1].sequence});
+    }
     if (p_.recorder && pair_ok) p_.recorder->offer(frames_[0].image, frames_[1].image, *p_.chain, out.decision, captured);
     r.decision = out.decision;
     r.healthy_pair = pair_ok && chain_ok && p_.chain->result().evidence_valid;
@@ -445,6 +453,18 @@ Expected<std::unique_ptr<Pipeline>, std::string> make_pipeline(const config::Dae
     if (!rec) return unexpected(rec.error());
     parts.recorder = std::move(*rec);
     artefacts = "; annotated video and distance plot to " + cfg.daemon.output_folder;
+  }
+  if (!cfg.daemon.recorder_folder.empty() && cfg.daemon.recorder_seconds > 0.0) {
+    IncidentConfig ic;
+    ic.folder = cfg.daemon.recorder_folder;
+    ic.history_s = cfg.daemon.recorder_seconds;
+    ic.fps = c.fps;
+    ic.size = cv::Size(c.width, c.height);
+    auto inc = IncidentWriter::open(ic);
+    if (!inc) return unexpected(inc.error());
+    artefacts += "; incident clips (" + std::to_string((*inc)->ring_pairs()) + " pairs in the ring) to " +
+                 cfg.daemon.recorder_folder;
+    parts.incidents = std::move(*inc);
   }
   parts.description = desc + "; " + rig_desc + "; perception x2, stereo, distance, safety monitor; " + arm_desc + artefacts;
   return std::unique_ptr<Pipeline>(std::make_unique<SafetyPipeline>(std::move(parts), clock));

@@ -22,6 +22,7 @@
 #include <mutex>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/videoio.hpp>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -294,6 +295,67 @@ TEST_F(SafetydBinary, RunsReplayTalksToSystemdAndStopsOnSigterm) {
   EXPECT_NE(decisions.find("state=STOP cause=shutdown"), std::string::npos) << decisions;
   EXPECT_EQ(decisions.find("state=RUN"), std::string::npos);
   EXPECT_FALSE(fs::exists(dir_ / "ctl.sock"));
+}
+
+// Incident clips (daemon.recorder_folder): a replay with no arm controller raises the arm-status-timeout FAULT;
+// the daemon writes the second before it and the second after it. The expected pair count and frame size come
+// from the config (30 fps, 1 s history + 1 s after; two 64x48 cameras side by side over a 40 px status bar),
+// and the clip is read back with OpenCV's own decoder.
+TEST_F(SafetydBinary, WritesAnAnnotatedIncidentClipWhenAFaultIsRaised) {
+  make_frames(600);
+  const fs::path cfg = write_config(config_text() + "recorder_folder = \"events\"\nrecorder_seconds = 1.0\n");
+  Proc p;
+  spawn(p, {SAFETYD_BINARY, "--config", cfg.string()}, dir_ / "d.out", dir_ / "d.err");
+  fs::path incident;
+  ASSERT_TRUE(wait_until(
+      [&] {
+        if (!fs::exists(dir_ / "events")) return false;
+        for (const auto& e : fs::directory_iterator(dir_ / "events")) {
+          if (fs::exists(e.path() / "event.txt") && slurp(e.path() / "event.txt").find("pairs:") != std::string::npos) {
+            incident = e.path();
+            return true;
+          }
+        }
+        return false;
+      },
+      40s))
+      << slurp(dir_ / "d.err");
+  ASSERT_EQ(::kill(p.pid, SIGTERM), 0);
+  ASSERT_TRUE(p.wait_exit());
+  EXPECT_EQ(p.code(), 0) << slurp(dir_ / "d.err");
+
+  const std::string ev = slurp(incident / "event.txt");
+  EXPECT_NE(ev.find("to: FAULT"), std::string::npos) << ev;
+  // The cause in the clip is the one the daemon reported when the fault was raised.
+  const auto cpos = ev.find("cause: 0x");
+  ASSERT_NE(cpos, std::string::npos) << ev;
+  const std::string code = ev.substr(cpos + 9, ev.find(' ', cpos + 9) - (cpos + 9));
+  EXPECT_NE(incident.filename().string().find("-FAULT-0x" + std::string(4 - std::min<std::size_t>(4, code.size()), '0') + code),
+            std::string::npos)
+      << incident << " " << ev;
+  const auto ppos = ev.find("pairs: ");
+  const int pairs = std::atoi(ev.c_str() + ppos + 7);
+  EXPECT_GT(pairs, 0);
+  EXPECT_LE(pairs, 60);  // ceil(1 s x 30 fps) before + ceil(1 s x 30 fps) after
+
+  cv::VideoCapture clip((incident / "clip.avi").string(), cv::CAP_FFMPEG);
+  ASSERT_TRUE(clip.isOpened());
+  int frames = 0;
+  cv::Mat f;
+  while (clip.read(f)) {
+    EXPECT_EQ(f.cols, 128);
+    EXPECT_EQ(f.rows, 88);
+    ++frames;
+  }
+  EXPECT_EQ(frames, pairs);
+  const cv::Mat still = cv::imread((incident / "trigger.png").string());
+  ASSERT_FALSE(still.empty());
+  EXPECT_EQ(still.size(), cv::Size(128, 88));
+  // The status bar is drawn in the FAULT colour (BGR 170, 40, 150) at the trigger.
+  const cv::Vec3b bar = still.at<cv::Vec3b>(86, 2);
+  EXPECT_NEAR(bar[0], 170, 12);
+  EXPECT_NEAR(bar[1], 40, 12);
+  EXPECT_NEAR(bar[2], 150, 12);
 }
 
 TEST_F(SafetydBinary, SighupKeepsTheOldConfigWhenTheNewOneIsInvalid) {
