@@ -6,6 +6,7 @@ safetyd_add_gtest(daemon_rules_test unit SOURCES daemon_rules_test.cpp LIBS safe
 safetyd_add_gtest(control_protocol_test unit SOURCES control_protocol_test.cpp LIBS safetyd_daemon)
 safetyd_add_gtest(safety_wiring_test unit SOURCES safety_wiring_test.cpp LIBS safetyd_daemon)
 safetyd_add_gtest(runtime_test integration SOURCES runtime_test.cpp LIBS safetyd_daemon)
+safetyd_add_gtest(pipeline_alloc_test integration SOURCES pipeline_alloc_test.cpp LIBS safetyd_daemon safetyd_alloc_counter)
 safetyd_add_gtest(safetyd_binary_test integration SOURCES safetyd_binary_test.cpp LIBS safetyd_daemon safetyd_config safetyd_opencv)
 target_compile_definitions(safetyd_binary_test PRIVATE SAFETYD_BINARY="$<TARGET_FILE:safetyd>"
                            SAFETYCTL_BINARY="$<TARGET_FILE:safetyctl>")
