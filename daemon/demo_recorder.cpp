@@ -11,55 +11,6 @@ namespace safetyd::daemon {
 using demo_detail::Box;
 using demo_detail::Sample;
 using demo_detail::Slot;
-namespace {
-
-cv::Scalar state_colour(safety::SafetyState s) {
-  switch (s) {
-    case safety::SafetyState::kRun: return {60, 170, 60};
-    case safety::SafetyState::kSlow: return {0, 200, 230};
-    case safety::SafetyState::kStop: return {40, 40, 220};
-    case safety::SafetyState::kFault: return {160, 40, 160};
-  }
-  return {0, 0, 0};
-}
-
-// Points at horizontal distance d from the base solid, at the base's top height, by bisection along 72 rays from
-// the base centre (the distance to a convex solid grows monotonically along a ray from inside it).
-std::vector<Eigen::Vector3d> iso_distance_contour(const safety::BaseFootprint& base, double d) {
-  std::vector<Eigen::Vector3d> pts;
-  const double z = base.height_m;
-  for (int k = 0; k <= 72; ++k) {
-    const double a = 2.0 * M_PI * k / 72.0;
-    const Eigen::Vector3d dir(std::cos(a), std::sin(a), 0.0);
-    const Eigen::Vector3d c(base.centre_xy.x(), base.centre_xy.y(), z);
-    double lo = 0.0, hi = d + std::max(base.length_m, std::max(base.width_m, 2.0 * base.radius_m));
-    for (int it = 0; it < 40; ++it) {
-      const double mid = 0.5 * (lo + hi);
-      (safety::point_base_distance(c + mid * dir, base) < d ? lo : hi) = mid;
-    }
-    pts.push_back(c + hi * dir);
-  }
-  return pts;
-}
-
-void draw_contour(cv::Mat3b& img, const vision::CameraCalibration& cam, const std::vector<Eigen::Vector3d>& pts,
-                  const cv::Scalar& colour) {
-  const Eigen::Isometry3d T = cam.T_robot_camera.inverse();
-  std::optional<cv::Point> prev;
-  for (const auto& p : pts) {
-    const auto px = cam.model.project(T * p);
-    if (!px) {
-      prev.reset();
-      continue;
-    }
-    const cv::Point q(static_cast<int>(std::lround(px->x())), static_cast<int>(std::lround(px->y())));
-    if (prev) cv::line(img, *prev, q, colour, 1, cv::LINE_AA);
-    prev = q;
-  }
-}
-
-}  // namespace
-
 Expected<std::unique_ptr<DemoRecorder>, std::string> DemoRecorder::open(const std::string& folder,
                                                                       const vision::StereoRig& rig, double fps,
                                                                       std::vector<DemoZones> zones,
@@ -134,8 +85,7 @@ void DemoRecorder::draw(Slot& s, cv::Mat3b& canvas) {
     cv::Mat3b view = canvas(cv::Rect(static_cast<int>(c) * w, 0, w, h));
     s.images[c].copyTo(view);
     if (!zones_.empty()) {
-      draw_contour(view, rig_.cameras[c], iso_distance_contour(base_, zones_[set].warning_m), {0, 200, 230});
-      draw_contour(view, rig_.cameras[c], iso_distance_contour(base_, zones_[set].protective_m), {40, 40, 220});
+      draw_zones(view, rig_.cameras[c], base_, zones_[set]);
     }
     for (const Box& b : s.boxes[c]) {
       const cv::Scalar col = b.distance_m >= 0 ? cv::Scalar(255, 255, 0) : cv::Scalar(150, 150, 150);

@@ -24,17 +24,13 @@
 #include "core/clock.hpp"
 #include "core/expected.hpp"
 #include "core/fixed_vector.hpp"
+#include "daemon/annotate.hpp"
 #include "daemon/spsc_ring.hpp"
 #include "safety/decision.hpp"
 #include "safety/person_chain.hpp"
 #include "vision/camera_rig.hpp"
 
 namespace safetyd::daemon {
-
-struct DemoZones {
-  double protective_m = 0.0;
-  double warning_m = 0.0;
-};
 
 namespace demo_detail {
 struct Box {

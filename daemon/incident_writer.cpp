@@ -1,5 +1,6 @@
 #include "daemon/incident_writer.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <ctime>
@@ -16,16 +17,6 @@
 namespace safetyd::daemon {
 
 namespace {
-
-cv::Scalar colour_of(safety::SafetyState s) {
-  switch (s) {
-    case safety::SafetyState::kRun: return {60, 170, 60};
-    case safety::SafetyState::kSlow: return {0, 190, 230};
-    case safety::SafetyState::kStop: return {40, 40, 220};
-    case safety::SafetyState::kFault: return {170, 40, 150};
-  }
-  return {40, 40, 220};
-}
 
 const char* kind_name(safety::EventKind k) {
   switch (k) {
@@ -47,13 +38,17 @@ std::string distance_text(std::int32_t mm) {
   return b;
 }
 
-void draw_pair(const safety::RecorderSlot& s, MonoTime trigger_at, cv::Mat3b& canvas) {
+void draw_pair(const safety::RecorderSlot& s, MonoTime trigger_at, const IncidentConfig& cfg, cv::Mat3b& canvas) {
   const int w = s.image[0].cols, h = s.image[0].rows;
   canvas.create(h + 40, 2 * w);
   canvas.setTo(cv::Scalar(30, 30, 30));
   for (int c = 0; c < 2; ++c) {
     cv::Mat3b view = canvas(cv::Rect(c * w, 0, w, h));
     s.image[static_cast<std::size_t>(c)].copyTo(view);
+    if (!cfg.zones.empty()) {
+      const std::size_t set = std::min<std::size_t>(s.meta.field_set, cfg.zones.size() - 1);
+      draw_zones(view, cfg.rig.cameras[static_cast<std::size_t>(c)], cfg.base, cfg.zones[set]);
+    }
     for (const auto& t : s.meta.tracks) {
       if ((t.cameras & (1U << c)) == 0) continue;
       const cv::Rect& box = t.box[static_cast<std::size_t>(c)];
@@ -75,7 +70,7 @@ void draw_pair(const safety::RecorderSlot& s, MonoTime trigger_at, cv::Mat3b& ca
                 distance_text(s.meta.min_distance_mm).c_str(), static_cast<unsigned>(s.meta.field_set),
                 static_cast<unsigned long long>(s.meta.sequence[0]),
                 static_cast<unsigned long long>(s.meta.sequence[1]));
-  cv::rectangle(canvas, cv::Rect(0, h, 2 * w, 40), colour_of(s.meta.state), cv::FILLED);
+  cv::rectangle(canvas, cv::Rect(0, h, 2 * w, 40), state_colour(s.meta.state), cv::FILLED);
   cv::putText(canvas, line, cv::Point(8, h + 26), cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(255, 255, 255), 1,
               cv::LINE_AA);
 }
@@ -219,7 +214,7 @@ bool IncidentWriter::write_clip(const safety::Clip& clip, std::uint64_t n) {
     if (!video.isOpened()) return false;
     bool still = false;
     for (std::size_t i = 0; i < clip.size(); ++i) {
-      draw_pair(clip[i], ev.at, canvas);
+      draw_pair(clip[i], ev.at, cfg_, canvas);
       video.write(canvas);
       if (!still && clip[i].meta.captured_at >= ev.at) {
         still = cv::imwrite(dir + "/trigger.png", canvas);

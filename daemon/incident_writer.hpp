@@ -4,7 +4,7 @@
 //
 // Frame path (pipeline thread): offer() copies the pair into safety::FrameRecorder's preallocated ring (no
 // allocation, no I/O, never waits) and, on a monitor event that starts a STOP or FAULT, triggers a clip. Writer
-// thread (its own): draws the tracks, distances and the commanded state, encodes MJPG and writes
+// thread (its own): draws the field set's zones, the tracks, distances and the commanded state, encodes MJPG, writes
 //   <folder>/incident-<UTC time>-<n>/clip.avi, trigger.png, event.txt
 // A trigger while the previous clip is still being written is counted (missed_triggers), never waited for.
 #pragma once
@@ -19,11 +19,13 @@
 #include <span>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
 #include "core/clock.hpp"
 #include "core/expected.hpp"
+#include "daemon/annotate.hpp"
 #include "safety/events.hpp"
 #include "safety/person_chain.hpp"
 #include "safety/recorder.hpp"
@@ -36,6 +38,10 @@ struct IncidentConfig {
   double post_s = 1.0;         // recorded after it
   double fps = 30.0;
   cv::Size size{640, 480};     // the cameras' frame size (BGR)
+  // For drawing the active field set's contours (empty zones: none drawn).
+  vision::StereoRig rig;
+  std::vector<DemoZones> zones;  // per field set
+  safety::BaseFootprint base;
 };
 
 // Whether `e` starts an incident: a transition into STOP or FAULT from a less severe state, or a newly raised fault.

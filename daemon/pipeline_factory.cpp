@@ -460,6 +460,9 @@ Expected<std::unique_ptr<Pipeline>, std::string> make_pipeline(const config::Dae
     ic.history_s = cfg.daemon.recorder_seconds;
     ic.fps = c.fps;
     ic.size = cv::Size(c.width, c.height);
+    ic.rig = rig;
+    for (const auto& f : cfg.zones.field_sets) ic.zones.push_back(DemoZones{f.protective_m, f.warning_m});
+    ic.base = parts.chain->config().robot.base;
     auto inc = IncidentWriter::open(ic);
     if (!inc) return unexpected(inc.error());
     artefacts += "; incident clips (" + std::to_string((*inc)->ring_pairs()) + " pairs in the ring) to " +

@@ -351,11 +351,11 @@ TEST_F(SafetydBinary, WritesAnAnnotatedIncidentClipWhenAFaultIsRaised) {
   const cv::Mat still = cv::imread((incident / "trigger.png").string());
   ASSERT_FALSE(still.empty());
   EXPECT_EQ(still.size(), cv::Size(128, 88));
-  // The status bar is drawn in the FAULT colour (BGR 170, 40, 150) at the trigger.
+  // The status bar is drawn in the FAULT colour (purple, BGR 160, 40, 160: docs/safety.md) at the trigger.
   const cv::Vec3b bar = still.at<cv::Vec3b>(86, 2);
-  EXPECT_NEAR(bar[0], 170, 12);
+  EXPECT_NEAR(bar[0], 160, 12);
   EXPECT_NEAR(bar[1], 40, 12);
-  EXPECT_NEAR(bar[2], 150, 12);
+  EXPECT_NEAR(bar[2], 160, 12);
 }
 
 TEST_F(SafetydBinary, SighupKeepsTheOldConfigWhenTheNewOneIsInvalid) {
