@@ -26,13 +26,13 @@ std::filesystem::path data_dir() {
   if (!std::filesystem::is_directory(dir))                                                                \
   GTEST_SKIP() << "real data folder " << dir << " is absent (set SAFETYD_DATA to the shared data folder)"
 
-TEST(RealData, RosFisheyeReferenceMatchesOstYaml) {
-  REQUIRE_DATA("fisheye-calib-ros-mono");
+// Calibrates the ROS reference images and compares the result with ost.yaml.
+void ros_reference(const std::filesystem::path& dir, CornerRefinement refine, double max_mapping_px) {
   // The square size is not recorded; the intrinsics do not depend on it.
   const Board board{8, 6, 0.025};
   auto files = expand_glob((dir / "left-*.png").string());
   ASSERT_TRUE(files) << files.error().message;
-  auto det = detect_views(*files, board, nullptr);
+  auto det = detect_views(*files, board, nullptr, refine);
   ASSERT_TRUE(det) << det.error().message;
   std::printf("board found in %zu of %zu images\n", det->views.size(), files->size());
   IntrinsicOptions opt;
@@ -49,15 +49,13 @@ TEST(RealData, RosFisheyeReferenceMatchesOstYaml) {
               p.cy, q.cy);
   std::printf("D: %.6f %.6f %.6f %.6f (ost %.6f %.6f %.6f %.6f)\n", p.k[0], p.k[1], p.k[2], p.k[3], q.k[0], q.k[1],
               q.k[2], q.k[3]);
-  RecordProperty("rms_px", std::to_string(res->rms_px));
+  ::testing::Test::RecordProperty("rms_px", std::to_string(res->rms_px));
   EXPECT_NEAR(p.fx, q.fx, 1.0);
   EXPECT_NEAR(p.fy, q.fy, 1.0);
   EXPECT_NEAR(p.cx, q.cx, 1.0);
   EXPECT_NEAR(p.cy, q.cy, 1.0);
-  // The issue's D tolerance (2e-3 per coefficient) is NOT met here: k2 and k3 differ by about 3e-3 (printed above
-  // and in the issue note). The four KB4 coefficients trade off against each other, so what the calibration must
-  // agree on is the mapping: every ray the boards covered (incidence 0-76 degrees) must land within 1 px of where
-  // ost.yaml's model puts it.
+  // The four KB4 coefficients trade off against each other, so what any calibration must agree on is the mapping:
+  // every ray the boards covered (incidence 0-76 degrees) must land close to where ost.yaml's model puts it.
   double worst_px = 0.0, worst_dk = 0.0;
   for (double th = 0.0; th <= 76.0; th += 0.5) {
     for (double ph = 0.0; ph < 360.0; ph += 15.0) {
@@ -72,10 +70,29 @@ TEST(RealData, RosFisheyeReferenceMatchesOstYaml) {
   for (std::size_t i = 0; i < 4; ++i) worst_dk = std::max(worst_dk, std::abs(p.k[i] - q.k[i]));
   std::printf("largest pixel difference to ost.yaml's model over 0-76 deg: %.3f px; largest |dk| %.4f\n", worst_px,
               worst_dk);
-  RecordProperty("max_mapping_difference_px", std::to_string(worst_px));
-  RecordProperty("max_coefficient_difference", std::to_string(worst_dk));
-  EXPECT_LT(worst_px, 1.0);
+  ::testing::Test::RecordProperty("max_mapping_difference_px", std::to_string(worst_px));
+  ::testing::Test::RecordProperty("max_coefficient_difference", std::to_string(worst_dk));
+  EXPECT_LT(worst_px, max_mapping_px);
   EXPECT_LT(res->rms_px, 1.0);
+  if (refine == CornerRefinement::kTwoScale) {
+    // With the ROS calibrator's own corner procedure the coefficients themselves must agree (issue 4: D within
+    // 2e-3 of ost.yaml).
+    for (std::size_t i = 0; i < 4; ++i) EXPECT_NEAR(p.k[i], q.k[i], 2e-3) << "k" << i + 1;
+  }
+}
+
+// Our default refinement (half-spacing window at full resolution): the mapping within 1 px of ost.yaml's. Its
+// coefficients differ by up to 3.1e-3 (k3): the corners differ from the ones ROS refined.
+TEST(RealData, RosFisheyeReferenceMatchesOstYaml) {
+  REQUIRE_DATA("fisheye-calib-ros-mono");
+  ros_reference(dir, CornerRefinement::kFullResolution, 1.0);
+}
+
+// The ROS calibrator's two-scale refinement (safety-calib intrinsic --corner-refinement ros): the same corners
+// procedure as the tool that wrote ost.yaml, so K within 1 px, D within 2e-3 and the mapping within 0.5 px.
+TEST(RealData, RosFisheyeWithRosCornerRefinementReproducesOstYaml) {
+  REQUIRE_DATA("fisheye-calib-ros-mono");
+  ros_reference(dir, CornerRefinement::kTwoScale, 0.5);
 }
 
 void ocam_set(const std::filesystem::path& dir, const std::string& prefix, double square_m, std::size_t min_found) {

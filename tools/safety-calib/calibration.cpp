@@ -181,7 +181,8 @@ Expected<std::vector<std::string>, CalibError> expand_glob(const std::string& pa
   return out;
 }
 
-std::optional<std::vector<cv::Point2d>> find_chessboard(const cv::Mat& image, const Board& board) {
+std::optional<std::vector<cv::Point2d>> find_chessboard(const cv::Mat& image, const Board& board,
+                                                       CornerRefinement refine) {
   cv::Mat gray;
   if (image.channels() == 3) cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
   else if (image.channels() == 4) cv::cvtColor(image, gray, cv::COLOR_BGRA2GRAY);
@@ -190,10 +191,20 @@ std::optional<std::vector<cv::Point2d>> find_chessboard(const cv::Mat& image, co
   const cv::Size pattern(board.cols, board.rows);
   std::vector<cv::Point2f> corners;
   try {
-    bool ok = cv::findChessboardCorners(gray, pattern, corners, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE);
+    // kTwoScale: detection and the first refinement at about VGA size, then a final one at full resolution with
+    // a window of ceil(scale) pixels (see CornerRefinement).
+    const double scale = refine == CornerRefinement::kTwoScale
+                             ? std::sqrt(static_cast<double>(gray.total()) / (640.0 * 480.0))
+                             : 1.0;
+    cv::Mat small = gray;
+    if (scale > 1.0) {
+      cv::resize(gray, small, cv::Size(static_cast<int>(gray.cols / scale), static_cast<int>(gray.rows / scale)));
+    }
+    const cv::TermCriteria crit(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 100, 1e-4);
+    bool ok = cv::findChessboardCorners(small, pattern, corners, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE);
     if (ok) {
-      // Refinement window as ROS's calibrator sizes it: half the smallest corner spacing (rows and columns), the
-      // largest window that does not reach the neighbouring corners.
+      // Refinement window: half the smallest corner spacing (rows and columns), the largest window that does not
+      // reach the neighbouring corners.
       double spacing = 1e9;
       const auto at = [&](int c, int r) { return corners[static_cast<std::size_t>(r * board.cols + c)]; };
       for (int r = 0; r < board.rows; ++r)
@@ -202,8 +213,14 @@ std::optional<std::vector<cv::Point2d>> find_chessboard(const cv::Mat& image, co
           if (r + 1 < board.rows) spacing = std::min(spacing, static_cast<double>(cv::norm(at(c, r + 1) - at(c, r))));
         }
       const int win = std::clamp(static_cast<int>(std::ceil(0.5 * spacing)), 2, 15);
-      cv::cornerSubPix(gray, corners, cv::Size(win, win), cv::Size(-1, -1),
-                       cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 100, 1e-4));
+      cv::cornerSubPix(small, corners, cv::Size(win, win), cv::Size(-1, -1), crit);
+      if (scale > 1.0) {
+        const float sx = static_cast<float>(gray.cols) / static_cast<float>(small.cols);
+        const float sy = static_cast<float>(gray.rows) / static_cast<float>(small.rows);
+        for (auto& p : corners) p = cv::Point2f(p.x * sx, p.y * sy);
+        const int fine = static_cast<int>(std::ceil(scale));
+        cv::cornerSubPix(gray, corners, cv::Size(fine, fine), cv::Size(-1, -1), crit);
+      }
     } else {
       // The sector-based detector copes better with strong distortion; it refines on its own.
       ok = cv::findChessboardCornersSB(gray, pattern, corners, cv::CALIB_CB_EXHAUSTIVE | cv::CALIB_CB_ACCURACY);
@@ -231,7 +248,7 @@ std::optional<std::vector<cv::Point2d>> find_chessboard(const cv::Mat& image, co
 }
 
 Expected<Detections, CalibError> detect_views(const std::vector<std::string>& files, const Board& board,
-                                              const Log& log) {
+                                              const Log& log, CornerRefinement refine) {
   Detections d;
   const auto object = board_points(board);
   for (const std::string& f : files) {
@@ -245,7 +262,7 @@ Expected<Detections, CalibError> detect_views(const std::vector<std::string>& fi
     if (d.image_size.area() == 0) d.image_size = img.size();
     if (img.size() != d.image_size)
       return unexpected(fail(CalibErrc::kImage, f + ": image size differs from the first image's"));
-    auto corners = find_chessboard(img, board);
+    auto corners = find_chessboard(img, board, refine);
     if (!corners) {
       say(log, f + ": board not found");
       d.missed.push_back(f);

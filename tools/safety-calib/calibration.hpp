@@ -50,8 +50,16 @@ struct View {
   std::vector<cv::Point2d> image;
 };
 
+// How corners are refined to sub-pixel accuracy.
+//   kFullResolution: detect and refine at full resolution with a window of half the smallest corner spacing.
+//   kTwoScale: the ROS calibrator's procedure (image_pipeline camera_calibration): detect and refine at about VGA
+//     size, then refine again at full resolution with a window of ceil(scale) pixels. Use it to reproduce or
+//     compare with a calibration made by ROS; on images of VGA size or smaller both are the same.
+enum class CornerRefinement { kFullResolution, kTwoScale };
+
 // Inner corners of the board, refined to sub-pixel accuracy; no value when the whole board is not found.
-[[nodiscard]] std::optional<std::vector<cv::Point2d>> find_chessboard(const cv::Mat& image, const Board& board);
+[[nodiscard]] std::optional<std::vector<cv::Point2d>> find_chessboard(
+    const cv::Mat& image, const Board& board, CornerRefinement refine = CornerRefinement::kFullResolution);
 
 struct Detections {
   std::vector<View> views;
@@ -59,8 +67,9 @@ struct Detections {
   cv::Size image_size;
 };
 
-[[nodiscard]] Expected<Detections, CalibError> detect_views(const std::vector<std::string>& files, const Board& board,
-                                                            const Log& log);
+[[nodiscard]] Expected<Detections, CalibError> detect_views(
+    const std::vector<std::string>& files, const Board& board, const Log& log,
+    CornerRefinement refine = CornerRefinement::kFullResolution);
 
 // Views from points files (config::load_object_points / load_image_points): one board layout for every view
 // when the object file has a single view.

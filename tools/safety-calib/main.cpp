@@ -61,6 +61,7 @@ struct IntrinsicArgs {
   std::string camera_name = "camera";
   double square_m = 0.0;
   double max_incidence_deg = 92.5;
+  std::string corner_refinement = "full";
 };
 
 int run_intrinsic(const IntrinsicArgs& a) {
@@ -71,7 +72,9 @@ int run_intrinsic(const IntrinsicArgs& a) {
     if (!board) return die("--board COLSxROWS (inner corners) and --square METRES > 0 are required with --images");
     auto files = calib::expand_glob(a.images);
     if (!files) return die(files.error().message);
-    auto det = calib::detect_views(*files, *board, log_line);
+    const auto refine = a.corner_refinement == "ros" ? calib::CornerRefinement::kTwoScale
+                                                     : calib::CornerRefinement::kFullResolution;
+    auto det = calib::detect_views(*files, *board, log_line, refine);
     if (!det) return die(det.error().message);
     views = std::move(det->views);
     size = det->image_size;
@@ -280,6 +283,10 @@ int main(int argc, char** argv) {
   intr->add_option("--format", ia.format, "safetyd (default), ros or kalibr")->check(CLI::IsMember({"safetyd", "ros", "kalibr"}));
   intr->add_option("--camera-name", ia.camera_name, "camera_name for ROS output");
   intr->add_option("--report", ia.report, "report PNG (corner coverage and per-view errors)");
+  intr->add_option("--corner-refinement", ia.corner_refinement,
+                   "full (default: half-spacing window at full resolution) or ros (the ROS calibrator's two-scale "
+                   "refinement, to reproduce a ROS calibration)")
+      ->check(CLI::IsMember({"full", "ros"}));
 
   StereoArgs sa;
   auto* st = app.add_subcommand("stereo", "relative pose of camera 1 to camera 0 (R, T as cv::stereoCalibrate)");
