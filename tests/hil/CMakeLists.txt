@@ -24,7 +24,7 @@ target_link_options(hil_probe PRIVATE -static)
 # -Wnull-dereference false positives that -O1 does not.
 #   safetyd_hil_guest_program(VAR TARGET): VAR = path of TARGET's guest build ("" if TARGET does not exist).
 set(_hil_guest_targets "")
-foreach(_t safetyd safety-armsim)
+foreach(_t safetyd safety-armsim safetyctl)
   if(TARGET ${_t})
     list(APPEND _hil_guest_targets ${_t})
   endif()
@@ -92,7 +92,8 @@ safetyd_hil_checks(systemd ${CMAKE_CURRENT_SOURCE_DIR}/checks/systemd.checks
 # safetyd under the real unit (systemd/safetyd.service, sysusers, tmpfiles) in the systemd guest.
 safetyd_hil_guest_program(_hil_safetyd safetyd)
 safetyd_hil_guest_program(_hil_armsim safety-armsim)
-if(_hil_safetyd AND _hil_armsim)
+safetyd_hil_guest_program(_hil_safetyctl safetyctl)
+if(_hil_safetyd AND _hil_armsim AND _hil_safetyctl)
   set(_g ${CMAKE_CURRENT_SOURCE_DIR}/guest/etc)
   safetyd_hil_checks(daemon ${CMAKE_CURRENT_SOURCE_DIR}/checks/daemon.checks
                      bash ${CMAKE_CURRENT_SOURCE_DIR}/run-systemd.sh @OUT@ ${CMAKE_CURRENT_SOURCE_DIR}/checks/daemon.checks
@@ -101,6 +102,7 @@ if(_hil_safetyd AND _hil_armsim)
                      --bin $<TARGET_FILE:hil_probe>:/usr/bin/hil_probe
                      --bin ${_hil_safetyd}:/usr/bin/safetyd
                      --bin ${_hil_armsim}:/usr/bin/safety-armsim
+                     --bin ${_hil_safetyctl}:/usr/bin/safetyctl
                      --file ${SAFETYD_ROOT}/systemd/safetyd.service:/usr/lib/systemd/system/safetyd.service
                      --file ${SAFETYD_ROOT}/systemd/safetyd.sysusers:/usr/lib/sysusers.d/safetyd.conf
                      --file ${SAFETYD_ROOT}/systemd/safetyd.tmpfiles:/usr/lib/tmpfiles.d/safetyd.conf

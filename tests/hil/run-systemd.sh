@@ -26,7 +26,7 @@ install -m 0755 "${HIL_DIR}/guest/hil-setup.sh" "${ROOT}/usr/bin/hil-setup.sh"
 install -m 0755 "${HIL_DIR}/guest/hil-until" "${HIL_DIR}/guest/hil-safetyd.sh" "${ROOT}/usr/bin/"
 install -m 0644 "${CHECKS}" "${ROOT}/etc/hil/checks"
 install -m 0644 "${HIL_DIR}/guest/hil-checks.service" "${HIL_DIR}/guest/hil-fail.service" \
-  "${HIL_DIR}/guest/hil-watchdog-demo.service" "${ROOT}/etc/systemd/system/"
+  "${HIL_DIR}/guest/hil-watchdog-demo.service" "${HIL_DIR}/guest/hil-armsim.service" "${ROOT}/etc/systemd/system/"
 ln -s ../hil-checks.service "${ROOT}/etc/systemd/system/multi-user.target.wants/hil-checks.service"
 
 MEM=1024

@@ -9,6 +9,7 @@
 #include <fstream>
 #include <iostream>
 #include <memory>
+#include <numbers>
 #include <optional>
 #include <sstream>
 #include <string>
@@ -136,6 +137,7 @@ int main(int argc, char** argv) {
   double status_cycle_ms = 20.0;
   double tick_ms = 2.0;
   std::vector<std::string> levels;
+  std::string pose_text;
   std::vector<std::string> injects;
   std::vector<std::string> arm_faults;
   std::vector<std::string> monitor_injects;
@@ -165,6 +167,9 @@ int main(int argc, char** argv) {
   app.add_option("--status-cycle-ms", status_cycle_ms, "arm status period");
   app.add_option("--tick-ms", tick_ms, "controller step period");
   app.add_option("--speed-level", levels, "SCALE:STOP_TIME_S:STOP_RAD, ascending (replaces the defaults)");
+  app.add_option("--pose", pose_text, "Q1,...,Q7 in degrees: the arm works in place at this pose (replaces the "
+                                      "trajectory; speed, stops and acknowledgements behave as before). HIL: the "
+                                      "pose the camera scene renders, so the daemon's arm model and self-filter agree");
   app.add_option("--inject", injects, "fault in the arm status sent: KIND@START[+DUR][:DELAY_MS], KIND in "
                                       "drop corrupt corrupt_both repeat delay reorder masquerade");
   app.add_option("--arm-fault", arm_faults, "arm-side fault: KIND@START[+DUR], KIND in ignore_stop no_ack silent "
@@ -221,6 +226,23 @@ int main(int argc, char** argv) {
       }
       cfg.model.levels.push_back(s);
     }
+  }
+  if (!pose_text.empty()) {
+    const auto q = split(pose_text, ',');
+    armsim::Joints pose{};
+    bool ok = q.size() == pose.size();
+    for (std::size_t i = 0; ok && i < q.size(); ++i) {
+      double deg = 0.0;
+      ok = parse_double(q[i], deg) && deg >= -360.0 && deg <= 360.0;
+      pose[i] = deg * std::numbers::pi / 180.0;
+    }
+    if (!ok) {
+      std::fprintf(stderr, "safety-armsim: bad --pose '%s' (7 joint angles in degrees)\n", pose_text.c_str());
+      return 2;
+    }
+    // Two equal waypoints: the path has zero length, so the joints hold while the speed scale, the stop profile
+    // and the acknowledgements run exactly as on a moving path.
+    cfg.model.waypoints = {pose, pose};
   }
   if (const char* why = armsim::validate(cfg.model); why[0] != '\0') {
     std::fprintf(stderr, "safety-armsim: arm model: %s\n", why);

@@ -136,4 +136,181 @@ armsim_alone() {
   grep -q '"event":"arm_state","state":"STOPPED"\|"state":"STOPPED"' "$tl" || fail "the arm never reported STOPPED"
 }
 
+# ----------------------------------------------------------------------------------------------------------------
+# safetyd <-> safety-armsim over vcan0. safety-armsim is the arm controller (hil-armsim.service); its timeline
+# (JSON lines, "t" = seconds since it started) is what the arm accepted and did. Checks mark the timeline's length
+# before they act and read only what came after.
+TL=/run/hil/armsim.jsonl
+tl_mark() { if [ -f "$TL" ]; then wc -l <"$TL"; else echo 0; fi; }
+tl_since() { tail -n +"$(( $1 + 1 ))" "$TL"; }
+# The first timeline line after mark $1 matching ERE $2 (empty if none).
+tl_first() { tl_since "$1" | grep -m1 -E "$2"; }
+tl_wait() { hil-until "$3" sh -c "tail -n +$(( $1 + 1 )) $TL | grep -q -E '$2'"; }
+# A numeric field of one JSON line on stdin.
+jnum() { sed -n "s/.*\"$1\":\(-\{0,1\}[0-9.]*\).*/\1/p"; }
+# The line number (in the whole timeline) of the first match of $2 after mark $1.
+tl_line() { n="$(tl_since "$1" | grep -n -m1 -E "$2" | cut -d: -f1)"; [ -n "$n" ] && echo $(( $1 + n )); }
+STOPPED='"event":"arm_state","state":"STOPPED"'
+arm_state_now() { grep '"event":"arm_state"' "$TL" | tail -n 1 | sed -n 's/.*"state":"\([A-Z]*\)".*/\1/p'; }
+# Seconds (3 decimals) between two timeline lines' "t".
+dt() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.3f", b - a }'; }
+# Releases the daemon's latched fault (safetyctl reset, as an operator in the reset group) once it can be released.
+reset_daemon() {
+  hil-until "${1:-30}" sh -c 'safetyctl reset >/tmp/reset.out 2>&1 || grep -qi "not.needed" /tmp/reset.out' ||
+    { cat /tmp/reset.out; fail "reset refused for ${1:-30} s"; }
+  say "reset: $(cat /tmp/reset.out)"
+}
+# Waits until the arm runs again (the daemon commands RUN and the arm follows).
+wait_arm_running() {
+  hil-until "${1:-60}" sh -c "grep '\"event\":\"arm_state\"' $TL | tail -n 1 | grep -q RUNNING" ||
+    fail "the arm is not RUNNING within ${1:-60} s (state $(arm_state_now))"
+}
+
+# The arm controller: commissioned with the monitor's config checksum (the 32-bit fold safetyd puts in
+# SafetyConfig: checksum ^ checksum >> 32 of the fnv1a64 that safetyd --check-config prints).
+# $1: extra safety-armsim options (fault injections).
+armsim_start() {
+  out="$(safetyd --check-config "$CONF")" || { echo "$out"; fail "safetyd --check-config failed"; }
+  c64="$(echo "$out" | awk '$1 == "checksum" && $2 == "fnv1a64" { print $3 }')"
+  [ -n "$c64" ] || fail "no checksum in --check-config output"
+  c32="$(bash -c "printf '0x%08x' \$(( ($c64 ^ ($c64 >> 32)) & 0xFFFFFFFF ))")"
+  mkdir -p /run/hil
+  printf 'HIL_CHECKSUM=%s\nHIL_ARMSIM_EXTRA=%s\n' "$c32" "${1:-}" >/run/hil/armsim.env
+  systemctl restart hil-armsim.service || fail "hil-armsim.service did not start"
+  hil-until 30 grep -q '"event":"socketcan"' "$TL" || fail "safety-armsim did not open vcan0"
+  say "safety-armsim on vcan0, config checksum $c32 (fnv1a64 $c64) ${1:-}"
+}
+
+# safetyd's commands reach the arm: RUN accepted (validated group: counter, CRC, inverted copy, data ID, config
+# checksum), the arm runs at the commanded speed.
+can_run_accepted() {
+  tl_wait 0 '"event":"command","cmd":"RUN"' 60 || {
+    grep -E '"event":"(command|link_error|link_ok|link_lost)"' "$TL" | tail -n 10; fail "safety-armsim accepted no RUN"; }
+  tl_first 0 '"event":"command"'
+  tl_first 0 '"event":"command","cmd":"RUN"'
+  tl_wait 0 '"event":"arm_state","state":"RUNNING"' 30 || fail "the arm never ran"
+  tl_first 0 '"event":"arm_state","state":"RUNNING"'
+  grep -q '"event":"link_ok"' "$TL" || fail "no link_ok"
+}
+
+# A protective entry in the scenario replay: a person walks in (the guest scene with the person 50 s after the
+# daemon's start). The daemon commands STOP (cause 2, protective field), safety-armsim accepts it and the arm is
+# at standstill before a person approaching at K = 1.6 m/s (ISO 13855) covers the distance the STOP reported.
+can_protective_stop() {
+  sed 's/^start_s = 400.0$/start_s = 50.0/' /etc/safetyd/hil_walk_in_stop.toml >/etc/safetyd/hil_walk_in_now.toml
+  grep -q '^start_s = 50.0$' /etc/safetyd/hil_walk_in_now.toml || fail "scene edit did not apply"
+  sed -i 's/^scenario = .*/scenario = "hil_walk_in_now.toml"/' "$CONF"
+  m="$(tl_mark)"
+  systemctl restart "$U" || fail "restart failed"
+  say "daemon restarted with the person entering 50 s after its start"
+  tl_wait "$m" '"event":"command","cmd":"RUN"' 60 || fail "no RUN accepted before the person came"
+  m2="$(tl_line "$m" '"event":"command","cmd":"RUN"')"
+  tl_wait "$m2" '"event":"arm_state","state":"RUNNING"' 30 || fail "the arm did not run"
+  tl_wait "$m2" '"event":"command","cmd":"STOP".*"cause":2,' 120 || {
+    tl_since "$m2" | grep '"event":"command"' | tail -n 5; fail "no protective STOP accepted"; }
+  tl_first "$m2" '"event":"command","cmd":"SLOW"' || true
+  stop="$(tl_first "$m2" '"event":"command","cmd":"STOP".*"cause":2,')"
+  echo "$stop"
+  m3="$(tl_line "$m2" '"event":"command","cmd":"STOP".*"cause":2,')"
+  tl_wait "$m3" "$STOPPED" 10 || fail "the arm did not stop"
+  st="$(tl_first "$m3" "$STOPPED")"
+  echo "$st"
+  tl_first "$m3" '"event":"stop_end"' || true
+  t_cmd="$(echo "$stop" | jnum t)"; t_st="$(echo "$st" | jnum t)"; d_mm="$(echo "$stop" | jnum min_distance_mm)"
+  awk -v a="$t_cmd" -v b="$t_st" -v d="$d_mm" 'BEGIN {
+    s = b - a; reach = 1.6 * s;
+    printf "STOP accepted at the arm with the person %.2f m away; standstill %.3f s later; a person at 1.6 m/s covers %.2f m in that time\n", d / 1000, s, reach;
+    exit !(d > 0 && d / 1000 > reach) }' || fail "the arm was not stopped before the person could reach it"
+}
+
+# Latency on the bus from a frame's arrival to safetyd's STOP frame: a masquerading frame on the command
+# identifier 0x101 (another sender commanding the arm) is caught by both ends; hil_probe stop-latency measures its
+# kernel RX stamp to the first STOP/FAULT command frame's (same socket, same clock). Five samples, each ending with
+# the arm STOPPED and a reset. TCG: every instruction is emulated, so this is many times the robot's latency.
+can_stop_latency() {
+  id -nG root | grep -qw safetyd-operators || usermod -aG safetyd-operators root ||
+    fail "cannot make root an operator"
+  : >/tmp/lat.out
+  i=0
+  while [ $i -lt 5 ]; do
+    i=$((i + 1))
+    wait_arm_running 120
+    m="$(tl_mark)"
+    hil_probe stop-latency vcan0 0x101 >>/tmp/lat.out || { cat /tmp/lat.out; fail "sample $i"; }
+    tail -n 1 /tmp/lat.out
+    # Toward the arm the same frame is a foreign frame on its command identifier: its receiver rejects it and the
+    # arm stops (link error), whatever the monitor sends next.
+    tl_wait "$m" '"event":"link_error".*"can_id":257' 10 || fail "safety-armsim did not reject the frame on 0x101"
+    tl_wait "$m" "$STOPPED" 10 || fail "the arm did not stop after sample $i"
+    reset_daemon 30
+  done
+  sed -n 's/.* frame \([0-9]*\) us$/\1/p' /tmp/lat.out | sort -n >/tmp/lat.sorted
+  [ "$(wc -l </tmp/lat.sorted)" = 5 ] || fail "expected 5 samples"
+  say "trigger arrival -> STOP frame on vcan0 (kernel RX stamps, QEMU/TCG): median $(sed -n 3p /tmp/lat.sorted) us, max $(sed -n 5p /tmp/lat.sorted) us, all: $(tr '\n' ' ' </tmp/lat.sorted)"
+}
+
+# vcan0 taken down: nothing reaches the arm, which stops within the SCT (its own supervision); safetyd cannot send
+# and cannot hear the arm: it ends in FAULT/STOP. Back up, a reset is needed before the arm runs again.
+can_vcan_down() {
+  wait_arm_running 120
+  m="$(tl_mark)"; since="$(date +%s)"
+  ip link set vcan0 down
+  tl_wait "$m" '"event":"link_lost"' 10 || { ip link set vcan0 up; fail "safety-armsim did not lose the link"; }
+  tl_wait "$m" "$STOPPED" 10 || { ip link set vcan0 up; fail "the arm did not stop"; }
+  lost="$(tl_first "$m" '"event":"link_lost"')"; echo "$lost"
+  tl_first "$m" '"event":"stop_begin"'; tl_first "$m" "$STOPPED"
+  echo "$lost" | grep -q '"last_error":"sct_timeout"' || { ip link set vcan0 up; fail "not an SCT timeout"; }
+  hil-until 20 sh -c "journalctl -u $U --since @$since | grep -qE 'state=(FAULT|STOP)'" || {
+    ip link set vcan0 up; fail "the daemon did not decide STOP/FAULT"; }
+  journalctl -u "$U" --since "@$since" --no-pager | grep -E 'state=(FAULT|STOP)' | head -n 2
+  sleep 2
+  ip link set vcan0 up
+  [ "$(arm_state_now)" = STOPPED ] || fail "the arm moved again without a reset"
+  reset_daemon 60
+}
+
+# A fault injected into safety-armsim's status frames toward the daemon for 0.5 s (--inject KIND@20+0.5[:DELAY_MS]
+# on a fresh start of the arm controller): 0.5 s is five times the daemon's arm_status_timeout (100 ms), so no valid
+# status group reaches the monitor for longer than it may wait (a single bad frame is only discarded: the black
+# channel reacts to the absence of valid data, not to one error). The daemon commands STOP/FAULT, the arm accepts
+# it and stops.
+can_inject() {
+  spec="$1"; kind="${1%%@*}"
+  armsim_start "--inject $spec"
+  reset_daemon 60  # the restart of the arm controller was itself an arm-status timeout
+  wait_arm_running 60
+  since="$(date +%s)"
+  tl_wait 0 '"event":"inject"' 30 || fail "no injection happened"
+  inj="$(tl_first 0 '"event":"inject"')"; echo "$inj"
+  m="$(tl_line 0 '"event":"inject"')"
+  tl_wait "$m" '"event":"command","cmd":"(STOP|FAULT)"' 10 || {
+    journalctl -u "$U" --since "@$since" --no-pager | tail -n 5; fail "the daemon did not command STOP after $kind"; }
+  cmd="$(tl_first "$m" '"event":"command","cmd":"(STOP|FAULT)"')"; echo "$cmd"
+  tl_wait "$m" "$STOPPED" 10 || fail "the arm did not stop"
+  st="$(tl_first "$m" "$STOPPED")"; echo "$st"
+  say "$kind injected -> STOP command accepted $(dt "$(echo "$inj" | jnum t)" "$(echo "$cmd" | jnum t)") s later, arm stopped $(dt "$(echo "$inj" | jnum t)" "$(echo "$st" | jnum t)") s after the injection"
+  journalctl -u "$U" --since "@$since" --no-pager | grep -E 'state=(FAULT|STOP)' | head -n 1
+}
+
+# A corrupt calibration at start: the configuration names calibration files and both are corrupt. The daemon must
+# refuse to start (no READY=1), and the arm, which never gets a RUN, stays STOPPED.
+corrupt_calibration() {
+  systemctl stop "$U" 2>/dev/null
+  # A calibration cut short after its header (a truncated write): the camera matrix and distortion are missing.
+  printf '%%YAML:1.0\n---\nmodel: equidistant\nimage_width: 160\nimage_height: 120\n' >/etc/safetyd/hil-cam0.yaml
+  cp /etc/safetyd/hil-cam0.yaml /etc/safetyd/hil-cam1.yaml
+  sed -i 's|^name = "cam\([01]\)"$|&\ncalibration = "/etc/safetyd/hil-cam\1.yaml"|' "$CONF"
+  [ "$(grep -c '^calibration = "/etc/safetyd/hil-cam' "$CONF")" = 2 ] || fail "config edit did not apply"
+  m="$(tl_mark)"; since="$(date +%s)"
+  if systemctl start "$U"; then fail "the daemon started (READY=1) with a corrupt calibration"; fi
+  say "systemctl start failed: $(prop ActiveState)/$(prop SubState), result $(prop Result)"
+  journalctl -u "$U" --since "@$since" --no-pager | grep -i 'calibration' | head -n 2
+  journalctl -u "$U" --since "@$since" --no-pager | grep -qi 'calibration' || fail "no calibration error in the journal"
+  sleep 3
+  ! tl_since "$m" | grep -qE '"event":"command","cmd":"(RUN|SLOW)"' || fail "the arm was commanded to move"
+  [ "$(arm_state_now)" = STOPPED ] || fail "the arm is $(arm_state_now)"
+  say "arm: $(arm_state_now); commands accepted since the start attempt: $(tl_since "$m" | grep -c '"event":"command"')"
+  systemctl stop "$U" 2>/dev/null || true
+}
+
 "$@"
