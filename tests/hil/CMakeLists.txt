@@ -99,6 +99,9 @@ if(_hil_safetyd AND _hil_armsim AND _hil_safetyctl)
                      bash ${CMAKE_CURRENT_SOURCE_DIR}/run-systemd.sh @OUT@ ${CMAKE_CURRENT_SOURCE_DIR}/checks/daemon.checks
                      # OpenCV's Debian build brings ~250 shared libraries (~300 MB) into the RAM root.
                      --mem 2048
+                     # Two emulated CPUs (two host threads under multi-threaded TCG): the daemon's render, pipeline
+                     # and output threads and safety-armsim run beside each other, as on the robot's multi-core CPU.
+                     --smp 2
                      --bin $<TARGET_FILE:hil_probe>:/usr/bin/hil_probe
                      --bin ${_hil_safetyd}:/usr/bin/safetyd
                      --bin ${_hil_armsim}:/usr/bin/safety-armsim
@@ -108,6 +111,8 @@ if(_hil_safetyd AND _hil_armsim AND _hil_safetyctl)
                      --file ${SAFETYD_ROOT}/systemd/safetyd.tmpfiles:/usr/lib/tmpfiles.d/safetyd.conf
                      --file ${_g}/safetyd-hil.toml:/etc/safetyd/robot.toml
                      --file ${_g}/hil_walk_in_stop.toml:/etc/safetyd/hil_walk_in_stop.toml)
+  # The fault matrix shares one boot: about 10-15 min of guest time on a loaded host (docs/hil.md).
+  set_tests_properties(hil.daemon.boot PROPERTIES ENVIRONMENT SAFETYD_HIL_BOOT_TIMEOUT=1400)
 endif()
 
 # The judge itself: a failing check, a forged RESULT line followed by a kernel crash, and a hung guest must each

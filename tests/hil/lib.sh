@@ -111,7 +111,7 @@ hil_boot() {
   [ -f "${kernel}" ] || kernel="${kdir}/bzImage"
   local t0 t1 rc=0
   t0=$(date +%s.%N)
-  timeout --kill-after=10 "${limit}" qemu-system-x86_64 -accel tcg -cpu max -smp 1 -m "${mem}" \
+  timeout --kill-after=10 "${limit}" qemu-system-x86_64 -accel tcg -cpu max -smp "${HIL_SMP:-1}" -m "${mem}" \
     -kernel "${kernel}" -initrd "${initrd}" \
     -append "console=ttyS0 panic=-1 rdinit=${rdinit} quiet ${extra}" \
     -nographic -no-reboot -nic none -device isa-debug-exit,iobase=0xf4,iosize=0x04 \

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Boots the systemd-as-PID-1 guest (build-systemd-root.sh) with the HIL checks and judges the run.
-#   run-systemd.sh OUT_DIR CHECKS_FILE [--mem MB] [--bin HOST_PATH[:GUEST_PATH]]... [--file HOST_PATH:GUEST_PATH[:MODE]]...
+#   run-systemd.sh OUT_DIR CHECKS_FILE [--mem MB] [--smp N] [--bin HOST_PATH[:GUEST_PATH]]... [--file HOST_PATH:GUEST_PATH[:MODE]]...
 # --bin copies an executable with the shared libraries ldd names (hil_add_binary); --file copies one file.
 # --mem sizes the guest (default 1024 MB): the root lives in RAM, so programs with many libraries need more.
+# --smp gives the guest N emulated CPUs (default 1); QEMU runs them on N host threads (multi-threaded TCG).
 # Leaves OUT_DIR/serial.log (read by the per-check ctest tests) and OUT_DIR/wall_time_s.
 set -euo pipefail
 source "$(dirname "$0")/lib.sh"
@@ -33,6 +34,7 @@ MEM=1024
 while [ $# -gt 0 ]; do
   case "$1" in
     --mem) MEM="$2"; shift 2 ;;
+    --smp) export HIL_SMP="$2"; shift 2 ;;
     --bin)
       src="${2%%:*}"; dst="${2#*:}"; [ "${dst}" = "$2" ] && dst="${src}"
       hil_add_binary "${ROOT}" "$(readlink -f "${src}")" "${dst}"; shift 2 ;;

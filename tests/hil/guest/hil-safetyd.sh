@@ -81,6 +81,7 @@ watchdog_fed() {
 # SIGKILL: systemd restarts it (Restart=always), and the new process reaches READY again.
 sigkill_restart() {
   pid="$(running_pid)" || exit 1; n0="$(prop NRestarts)"
+  [ -f /run/hil/armsim.jsonl ] && wc -l </run/hil/armsim.jsonl >/tmp/sigkill.mark  # for sigkill_arm_stopped
   kill -KILL "$pid" || fail "kill failed"
   hil-until 60 sh -c "test \"\$(systemctl show -p NRestarts --value $U)\" -gt $n0" || fail "no restart"
   hil-until 60 sh -c "test \"\$(systemctl show -p ActiveState --value $U)\" = active" || fail "not active again"
@@ -269,9 +270,10 @@ can_vcan_down() {
   reset_daemon 60
 }
 
-# A fault injected into safety-armsim's status frames toward the daemon for 0.5 s (--inject KIND@20+0.5[:DELAY_MS]
-# on a fresh start of the arm controller): 0.5 s is five times the daemon's arm_status_timeout (100 ms), so no valid
-# status group reaches the monitor for longer than it may wait (a single bad frame is only discarded: the black
+# A fault injected into safety-armsim's status frames toward the daemon for 2.5 s (--inject KIND@20+2.5[:DELAY_MS]
+# on a fresh start of the arm controller): longer than the daemon's arm_status_timeout (1000 ms in the TCG-scaled
+# HIL config; delayed frames are held 1500 ms), so no valid status group reaches the monitor for longer than it may
+# wait (a single bad frame is only discarded: the black
 # channel reacts to the absence of valid data, not to one error). The daemon commands STOP/FAULT, the arm accepts
 # it and stops.
 can_inject() {
@@ -311,6 +313,53 @@ corrupt_calibration() {
   [ "$(arm_state_now)" = STOPPED ] || fail "the arm is $(arm_state_now)"
   say "arm: $(arm_state_now); commands accepted since the start attempt: $(tl_since "$m" | grep -c '"event":"command"')"
   systemctl stop "$U" 2>/dev/null || true
+}
+
+# After sigkill_restart: the arm controller lost the killed daemon's commands, stopped on its own SCT supervision,
+# and the first command it accepted afterwards was the new process's start-up STOP (cause 3), not a RUN: the arm
+# stayed stopped until the new daemon had its own complete evidence.
+sigkill_arm_stopped() {
+  [ -f /tmp/sigkill.mark ] || fail "sigkill_restart did not run"
+  m="$(cat /tmp/sigkill.mark)"
+  tl_wait "$m" '"event":"link_lost"' 10 || fail "safety-armsim did not lose the link"
+  lost="$(tl_first "$m" '"event":"link_lost"')"; echo "$lost"
+  echo "$lost" | grep -q '"last_error":"sct_timeout"' || fail "not an SCT timeout"
+  tl_first "$m" '"event":"stop_begin"' || true
+  tl_wait "$m" "$STOPPED" 10 || fail "the arm did not stop"
+  tl_first "$m" "$STOPPED"
+  first="$(tl_first "$m" '"event":"command"')"; echo "$first"
+  echo "$first" | grep -q '"cmd":"STOP","speed":0,.*"cause":3,' || fail "the first command after the kill is not the start-up STOP"
+}
+
+# Camera faults from the scene (camera_fault tables: the in-process simulator renders them): camera 1 frozen 40-50 s
+# and camera 0 covered 75-85 s after the daemon's start. Each ends in FAULT with the camera's cause at the arm and
+# the arm STOPPED; the fault stays latched until a reset after the camera recovered.
+camera_frozen() {
+  cp /etc/safetyd/hil_walk_in_stop.toml /etc/safetyd/hil_camera_faults.toml
+  printf '\n[[camera_fault]]\ncamera = 1\nkind = "freeze"\nstart_s = 40.0\nend_s = 50.0\n' >>/etc/safetyd/hil_camera_faults.toml
+  printf '\n[[camera_fault]]\ncamera = 0\nkind = "cover"\nstart_s = 75.0\nend_s = 85.0\n' >>/etc/safetyd/hil_camera_faults.toml
+  sed -i 's/^scenario = .*/scenario = "hil_camera_faults.toml"/' "$CONF"
+  m="$(tl_mark)"
+  systemctl restart "$U" || fail "restart failed"
+  tl_wait "$m" '"event":"command","cmd":"RUN"' 60 || fail "no RUN before the camera fault"
+  m2="$(tl_line "$m" '"event":"command","cmd":"RUN"')"
+  tl_wait "$m2" '"event":"command","cmd":"(STOP|FAULT)".*"cause":4098,' 90 || {
+    tl_since "$m2" | grep '"event":"command"' | tail -n 5; fail "no FAULT/STOP for the frozen camera at the arm"; }
+  tl_first "$m2" '"event":"command","cmd":"(STOP|FAULT)"'
+  m3="$(tl_line "$m2" '"event":"command","cmd":"(STOP|FAULT)"')"
+  tl_wait "$m3" "$STOPPED" 10 || fail "the arm did not stop"
+  tl_first "$m3" "$STOPPED"
+}
+camera_covered() {
+  reset_daemon 60  # accepted once camera 1 delivers fresh images again (50 s)
+  wait_arm_running 60
+  m="$(tl_mark)"
+  tl_wait "$m" '"event":"command","cmd":"(STOP|FAULT)".*"cause":4099,' 90 || {
+    tl_since "$m" | grep '"event":"command"' | tail -n 5; fail "no FAULT/STOP for the covered camera at the arm"; }
+  tl_first "$m" '"event":"command","cmd":"(STOP|FAULT)"'
+  m3="$(tl_line "$m" '"event":"command","cmd":"(STOP|FAULT)"')"
+  tl_wait "$m3" "$STOPPED" 10 || fail "the arm did not stop"
+  tl_first "$m3" "$STOPPED"
 }
 
 "$@"
