@@ -72,7 +72,9 @@ ArmController::ArmController(const ArmControllerConfig& config, drivers::can::Ca
       .integer("connection_id", config.protocol.connection_id)
       .num("sct_s", std::chrono::duration<double>(config.protocol.sct).count())
       .num("srvt_s", std::chrono::duration<double>(config.protocol.srvt).count())
-      .boolean("config_checked", config.expected_config_checksum.has_value());
+      .boolean("config_checked", config.expected_config_checksum.has_value())
+      // The clock's own reading at t = 0, so the timeline can be put beside other programs' monotonic times.
+      .num("clock_s", start.seconds());
   if (config.expected_config_checksum) f.integer("expected_config_checksum", *config.expected_config_checksum);
   for (std::size_t i = 0; i < config.model.levels.size(); ++i) {
     const SpeedLevel& l = config.model.levels[i];

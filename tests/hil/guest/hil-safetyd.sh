@@ -195,15 +195,25 @@ can_run_accepted() {
 }
 
 # A protective entry in the scenario replay: a person walks in (the guest scene with the person 50 s after the
-# daemon's start). The daemon commands STOP (cause 2, protective field), safety-armsim accepts it and the arm is
-# at standstill before a person approaching at K = 1.6 m/s (ISO 13855) covers the distance the STOP reported.
+# daemon's start). The daemon commands STOP (cause 2, protective field), safety-armsim accepts it, and the arm is at
+# standstill before the person reaches the point of their closest approach: the scene's truth (its waypoints and
+# speeds), on the earliest clock the scene can have started on (systemd's exec time of the daemon), against the
+# arm controller's own standstill time (its timeline's t plus its monotonic clock at t = 0).
 can_protective_stop() {
-  sed 's/^start_s = 400.0$/start_s = 50.0/' /etc/safetyd/hil_walk_in_stop.toml >/etc/safetyd/hil_walk_in_now.toml
-  grep -q '^start_s = 50.0$' /etc/safetyd/hil_walk_in_now.toml || fail "scene edit did not apply"
+  scene=/etc/safetyd/hil_walk_in_now.toml
+  sed 's/^start_s = 400.0$/start_s = 50.0/' /etc/safetyd/hil_walk_in_stop.toml >"$scene"
+  grep -q '^start_s = 50.0$' "$scene" || fail "scene edit did not apply"
+  # Walking time from the door to the waypoint where the person waits (the closest one), segment by segment.
+  reach="$(awk '/^ *\[\[person\.waypoint\]\]/ { n++; next }
+    n > 0 && $1 == "x_m" { x[n] = $3 } n > 0 && $1 == "y_m" { y[n] = $3 }
+    n > 0 && $1 == "speed_mps" { v[n] = $3 } n > 0 && $1 == "wait_s" { w[n] = 1 }
+    END { t = 0; for (i = 2; i <= n; i++) { t += sqrt((x[i]-x[i-1])^2 + (y[i]-y[i-1])^2) / v[i]; if (w[i]) { printf "%.3f", t; exit } } }' "$scene")"
+  [ -n "$reach" ] || fail "cannot read the person's path from the scene"
   sed -i 's/^scenario = .*/scenario = "hil_walk_in_now.toml"/' "$CONF"
   m="$(tl_mark)"
   systemctl restart "$U" || fail "restart failed"
-  say "daemon restarted with the person entering 50 s after its start"
+  exec_us="$(prop ExecMainStartTimestampMonotonic)"
+  say "daemon restarted (exec at monotonic $exec_us us); the person enters 50 s after its start and is closest $reach s later"
   tl_wait "$m" '"event":"command","cmd":"RUN"' 60 || fail "no RUN accepted before the person came"
   m2="$(tl_line "$m" '"event":"command","cmd":"RUN"')"
   tl_wait "$m2" '"event":"arm_state","state":"RUNNING"' 30 || fail "the arm did not run"
@@ -217,11 +227,13 @@ can_protective_stop() {
   st="$(tl_first "$m3" "$STOPPED")"
   echo "$st"
   tl_first "$m3" '"event":"stop_end"' || true
-  t_cmd="$(echo "$stop" | jnum t)"; t_st="$(echo "$st" | jnum t)"; d_mm="$(echo "$stop" | jnum min_distance_mm)"
-  awk -v a="$t_cmd" -v b="$t_st" -v d="$d_mm" 'BEGIN {
-    s = b - a; reach = 1.6 * s;
-    printf "STOP accepted at the arm with the person %.2f m away; standstill %.3f s later; a person at 1.6 m/s covers %.2f m in that time\n", d / 1000, s, reach;
-    exit !(d > 0 && d / 1000 > reach) }' || fail "the arm was not stopped before the person could reach it"
+  clock0="$(head -n 1 "$TL" | jnum clock_s)"
+  [ -n "$clock0" ] || fail "no clock_s in the timeline's start event"
+  awk -v e="$exec_us" -v r="$reach" -v c="$clock0" -v ts="$(echo "$st" | jnum t)" -v tc="$(echo "$stop" | jnum t)" \
+      -v d="$(echo "$stop" | jnum min_distance_mm)" 'BEGIN {
+    closest = e / 1e6 + 50 + r; still = c + ts;
+    printf "STOP accepted %.2f s and arm at standstill %.2f s after the earliest possible entry; the person is closest %.2f s after it: margin %.2f s (reported distance lower bound %.2f m)\n", c + tc - (e / 1e6 + 50), still - (e / 1e6 + 50), r, closest - still, d / 1000;
+    exit !(still < closest) }' || fail "the arm was not at standstill before the person's closest approach"
 }
 
 # Latency on the bus from a frame's arrival to safetyd's STOP frame: a masquerading frame on the command
