@@ -475,6 +475,35 @@ TEST(ArmSimCli, LoopbackFaultInjectionBothWays) {
   EXPECT_EQ(*field(monitor_errors.front().line, "code"), "repeated");
 }
 
+// --pose (HIL: the arm works in place at the pose the camera scene renders): the path has zero length, so a stop from
+// full speed travels no joint at all, while the speed scale, the stop profile and the acknowledgement run as on a
+// moving path. The timeline's start carries the clock's reading at t = 0 (the loopback clock starts at 1 s).
+TEST(ArmSimCli, PoseHoldsTheJointsWhileSpeedAndStopsRunAsUsual) {
+  int code = -1;
+  const auto lines = run_cli("--loopback --duration 3 --no-config-check --pose 0,30,0,60,0,40,0 --script 0:RUN,2:STOP",
+                             code);
+  ASSERT_EQ(code, 0);
+  const auto start = events(lines, "start");
+  ASSERT_EQ(start.size(), 1U);
+  EXPECT_DOUBLE_EQ(std::stod(*field(start.front().line, "clock_s")), 1.0);
+  bool ran = false;
+  for (const auto& e : events(lines, "arm_state")) ran = ran || *field(e.line, "state") == "RUNNING";
+  EXPECT_TRUE(ran);
+  const auto stops = events(lines, "stop_end");
+  ASSERT_EQ(stops.size(), 1U);
+  EXPECT_EQ(std::stod(*field(stops.front().line, "travel_rad")), 0.0);
+  EXPECT_EQ(*field(stops.front().line, "within_limits"), "true");
+  EXPECT_EQ(*field(events(lines, "end").front().line, "state"), "STOPPED");
+}
+
+TEST(ArmSimCli, BadPoseIsRefused) {
+  int code = -1;
+  (void)run_cli("--loopback --duration 1 --no-config-check --pose 1,2,3", code);  // 7 angles needed
+  EXPECT_EQ(code, 2);
+  (void)run_cli("--loopback --duration 1 --no-config-check --pose 0,30,0,60,0,40,x", code);
+  EXPECT_EQ(code, 2);
+}
+
 TEST(ArmSimCli, BadArgumentsAreRefused) {
   int code = -1;
   (void)run_cli("--loopback --duration 1 --config-checksum 1 --inject explode@1", code);
