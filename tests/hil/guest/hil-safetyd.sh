@@ -273,7 +273,8 @@ can_stop_latency() {
   say "trigger arrival -> STOP frame on vcan0 (kernel RX stamps, QEMU/TCG): median $(sed -n 3p /tmp/lat.sorted) us, max $(sed -n 5p /tmp/lat.sorted) us, all: $(tr '\n' ' ' </tmp/lat.sorted)"
 }
 
-# vcan0 taken down: nothing reaches the arm, which loses the link by its own SCT supervision and is STOPPED; safetyd
+# vcan0 taken down: nothing reaches the arm, which loses the link (the socket reports the interface down at once;
+# its SCT supervision would catch it otherwise) and is STOPPED; safetyd
 # can neither send nor hear the arm: it is at STOP/FAULT. Back up, the arm stays stopped (no reset given).
 can_vcan_down() {
   grep -E '"event":"link_(ok|lost)"' "$TL" | tail -n 1 | grep -q link_ok || fail "the CAN link is not healthy before"
@@ -282,7 +283,9 @@ can_vcan_down() {
   tl_wait "$m" '"event":"link_lost"' 10 || { ip link set vcan0 up; fail "safety-armsim did not lose the link"; }
   lost="$(tl_first "$m" '"event":"link_lost"')"; echo "$lost"
   tl_first "$m" '"event":"stop_begin"' || true
-  echo "$lost" | grep -q '"last_error":"sct_timeout"' || { ip link set vcan0 up; fail "not an SCT timeout"; }
+  # Either the interface's error (ENETDOWN on the socket: "transport", at once) or, failing that, the SCT.
+  echo "$lost" | grep -qE '"last_error":"(transport|sct_timeout)"' || {
+    ip link set vcan0 up; fail "the link loss is neither a transport error nor an SCT timeout"; }
   hil-until 10 sh -c "grep '\"event\":\"arm_state\"' $TL | tail -n 1 | grep -q STOPPED" || {
     ip link set vcan0 up; fail "the arm is $(arm_state_now)"; }
   hil-until 20 sh -c "systemctl show -p StatusText --value $U | grep -qE '^(STOP|FAULT)'" || {
