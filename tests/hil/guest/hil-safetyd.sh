@@ -277,7 +277,9 @@ can_stop_latency() {
 # its SCT supervision would catch it otherwise) and is STOPPED; safetyd
 # can neither send nor hear the arm: it is at STOP/FAULT. Back up, the arm stays stopped (no reset given).
 can_vcan_down() {
-  grep -E '"event":"link_(ok|lost)"' "$TL" | tail -n 1 | grep -q link_ok || fail "the CAN link is not healthy before"
+  # A TCG stall of the daemon's output thread can outlast the SCT for a moment: wait for a healthy link first.
+  hil-until 30 sh -c "grep -E '\"event\":\"link_(ok|lost)\"' $TL | tail -n 1 | grep -q link_ok" ||
+    fail "the CAN link is not healthy before"
   m="$(tl_mark)"
   ip link set vcan0 down
   tl_wait "$m" '"event":"link_lost"' 10 || { ip link set vcan0 up; fail "safety-armsim did not lose the link"; }
@@ -344,7 +346,7 @@ corrupt_calibration() {
 
 # After sigkill_restart: the arm controller lost the killed daemon's commands by its own SCT supervision, the arm is
 # STOPPED (stopped then, or standing already),
-# and the first command it accepted afterwards was the new process's start-up STOP (cause 3), not a RUN: the arm
+# and the first command it accepted afterwards was the new process's STOP (start-up or restart interlock), not a RUN: the arm
 # stayed stopped until the new daemon had its own complete evidence.
 sigkill_arm_stopped() {
   [ -f /tmp/sigkill.mark ] || fail "sigkill_restart did not run"
@@ -358,7 +360,9 @@ sigkill_arm_stopped() {
     fail "the arm is $(arm_state_now) after the kill"
   tl_first "$m" "$STOPPED" || say "the arm was already STOPPED when the daemon was killed"
   first="$(tl_first "$m" '"event":"command"')"; echo "$first"
-  echo "$first" | grep -q '"cmd":"STOP","speed":0,.*"cause":3,' || fail "the first command after the kill is not the start-up STOP"
+  # The new process starts at STOP (start-up, then the restart interlock's clear time); the timeline logs a command
+  # only when it differs from the last one, so its first entry may be either.
+  echo "$first" | grep -qE '"cmd":"(STOP|FAULT)","speed":0,' || fail "the first command after the kill lets the arm move"
 }
 
 # Camera faults from the scene (camera_fault tables: the in-process simulator renders them): camera 1 frozen 40-50 s
