@@ -36,7 +36,8 @@ void FpsMeter::add(MonoTime t) noexcept {
 
 namespace {
 
-// Where the arm's joint angles and state come from. Polled once per pipeline step on the pipeline thread.
+// Where the arm's joint angles and state come from. Polled twice per pipeline step on the pipeline thread: before
+// perception (joints for the robot mask) and just before the monitor step (the newest state and acknowledgements).
 class ArmFeed {
  public:
   virtual ~ArmFeed() = default;
@@ -211,6 +212,15 @@ class SafetyPipeline final : public Pipeline {
                                               p_.chain->config().health);
         in_.cameras[i].health_ok = static_cast<bool>(h);
         if (h) in_.cameras[i].health = *h;
+      }
+    }
+    // The arm status again, just before the monitor judges it: the joints above belong with the frames (the
+    // robot mask), but the state, acknowledgements and their age must be the newest, not as old as perception
+    // took (a slow step would otherwise age a fresh status past the arm-status timeout).
+    if (p_.arm) {
+      if (auto a = p_.arm->poll(clock_.now(), last_)) {
+        in_.arm_status_present = true;
+        in_.arm = *a;
       }
     }
     const MonoTime now = clock_.now();

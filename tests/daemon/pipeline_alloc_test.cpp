@@ -1,9 +1,9 @@
 // The daemon's whole per-pair path (SafetyPipeline::step: stereo source read, frame checks, perception x2, stereo,
 // distance, monitor, event translation, incident ring) allocates nothing in steady state: the counting operator
 // new (tests/support/alloc_counter) and a counting cv::MatAllocator, both restricted to the pipeline thread (the
-// simulator's render thread and the incident writer thread are not the frame path). The HIL config with the HIL
-// scene shortened to 30 s (tests/daemon/data/alloc_walk_in.toml: 160x120, 10 fps, a person walks in and stops
-// inside the protective field), unpaced, to its end.
+// simulator's render thread and the incident writer thread are not the frame path). tests/daemon/data/alloc.toml:
+// a 30 s scene at 160x120, 10 fps in which a person walks in and stops inside the protective field, unpaced, to
+// its end.
 #include <unistd.h>
 
 #include <gtest/gtest.h>
@@ -43,10 +43,9 @@ class PipelineThreadMatCounter final : public cv::MatAllocator {
 };
 
 TEST(SafetyPipeline, SteadyStateStepDoesNotAllocate) {
-  auto loaded = config::load_daemon_config(std::string(SAFETYD_SOURCE_DIR) + "/tests/hil/guest/etc/safetyd-hil.toml");
+  auto loaded = config::load_daemon_config(std::string(SAFETYD_SOURCE_DIR) + "/tests/daemon/data/alloc.toml");
   ASSERT_TRUE(loaded) << loaded.error().to_string();
   config::DaemonConfig cfg = *loaded;
-  cfg.cameras.scenario = std::string(SAFETYD_SOURCE_DIR) + "/tests/daemon/data/alloc_walk_in.toml";
   cfg.cameras.realtime = false;  // every rendered pair, as fast as the pipeline takes them
   cfg.daemon.output_folder.clear();
   const fs::path events = fs::temp_directory_path() / ("safetyd-alloc-" + std::to_string(::getpid()));
