@@ -33,7 +33,7 @@ bool TrackerParams::valid() const noexcept {
          pos(ncc_scale) && min_likelihood >= 0.0 && min_likelihood < 1.0 && velocity_gain > 0.0 &&
          velocity_gain <= 1.0 && pos(velocity_decay_s) && group_area_ratio >= 1.0 && merge_cover > 0.0 &&
          artefact_dynamic_share > 0.0 && artefact_dynamic_share <= 1.0 && artefact_max_travel >= 0.0 &&
-         merge_cover <= 1.0;
+         merge_cover <= 1.0 && artefact_inherit_cover > 0.0 && artefact_inherit_cover <= 1.0;
 }
 
 Expected<Tracker, TrackerError> Tracker::create(const TrackerParams& params) {
@@ -146,9 +146,32 @@ Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& 
     return area > 0 && blobs[j].cls == BlobClass::kPerson && !blobs[j].suppressed &&
            static_cast<double>((pred_box[i] & blobs[j].box).area()) >= p_.merge_cover * area;
   };
+  constexpr std::uint8_t kClaimNone = 0, kClaimPerson = 1, kClaimArtefact = 2;
+  std::array<std::uint8_t, BlobExtractor::kMaxBlobs> blob_claim{};
+  // Only a blob another track claimed can carry an unmatched track (a group). A blob nobody claimed that lies on
+  // a track's prediction is that object with a changed look (a blinking screen, a light): it starts a track of its
+  // own while the old one coasts and expires. Otherwise the unclaimed blob would keep the old track "merged" with a
+  // frozen box, area and flicker share for ever, and (as a group) never start the track that could learn it is an
+  // artefact: a false track that never expires (empty_room, issue 5).
   const auto covered_by_blob = [&](std::size_t i) {
     for (std::size_t j = 0; j < blobs.size(); ++j)
-      if (covers(j, i)) return true;
+      if (blob_claim[j] == kClaimPerson && covers(j, i)) return true;
+    return false;
+  };
+  // An unmatched track that never travelled and whose predicted box lies (almost) inside a blob claimed by an
+  // artefact track is the same blinking object seen before its flicker was known (the old track was born on the
+  // screen's first toggle): it becomes an artefact too, so it is neither held by its pattern nor protected, and
+  // expires. A person is not inside a flicker-dominated blob: their own pixels do not toggle.
+  const auto inside_artefact = [&](std::size_t i) {
+    const Track& tr = tracks_[i];
+    if (static_cast<double>(tr.travel_px) >= p_.artefact_max_travel * std::max(tr.box.width, tr.box.height))
+      return false;
+    const double area = static_cast<double>(pred_box[i].area());
+    if (!(area > 0)) return false;
+    for (std::size_t j = 0; j < blobs.size(); ++j) {
+      if (blob_claim[j] != kClaimArtefact) continue;
+      if (static_cast<double>((pred_box[i] & blobs[j].box).area()) >= p_.artefact_inherit_cover * area) return true;
+    }
     return false;
   };
 
@@ -199,6 +222,12 @@ Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& 
     if (static_cast<int>(tr.hits) >= p_.confirm_hits) tr.confirmed = true;
   }
 
+  // Who claimed each blob (taken before step 4 reorders the tracks; unmatched tracks claim none).
+  for (std::size_t j = 0; j < blobs.size(); ++j)
+    blob_claim[j] = blob_track[j] < 0 ? kClaimNone
+                    : tracks_[static_cast<std::size_t>(blob_track[j])].artefact ? kClaimArtefact
+                                                                                : kClaimPerson;
+
   // 4. Unmatched tracks: merged, held or coasting; tentative ones that miss are dropped.
   for (std::size_t i = 0; i < tracks_.size();) {
     Track& tr = tracks_[i];
@@ -207,6 +236,7 @@ Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& 
       continue;
     }
     bool keep = false;
+    if (!tr.artefact && inside_artefact(i)) tr.artefact = true;
     if (tr.confirmed) {
       if (covered_by_blob(i)) {
         tr.support = TrackSupport::kMerged;

@@ -59,6 +59,9 @@ struct TrackerParams {
   double artefact_dynamic_share = 0.5;
   // ... provided it has not travelled more than this share of its size since it was born.
   double artefact_max_travel = 0.5;
+  // An unmatched, never-travelled track whose predicted box lies at least this share inside a blob an artefact
+  // track claimed is that artefact too (it was born before the flicker was known).
+  double artefact_inherit_cover = 0.8;
   // A matched blob this much larger than its track while another track's prediction lies inside it is a group.
   double group_area_ratio = 1.3;
   // Share of a track's predicted box that a matched blob must cover for the track to count as merged.

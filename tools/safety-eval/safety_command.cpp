@@ -34,6 +34,9 @@
 #include <string>
 #include <vector>
 
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
 #include "chain_eval.hpp"
 #include "config/scenario_loader.hpp"
 #include "json_writer.hpp"
@@ -51,6 +54,8 @@ struct SafetyOptions {
   bool json = false;
   std::int64_t max_frames = -1;
   bool trace = false;
+  std::string dump_dir;  // diagnostics: chain masks, tracks and persons every dump_every frames
+  int dump_every = 30;
 };
 
 using Clock = std::chrono::steady_clock;
@@ -64,6 +69,69 @@ std::string hex(safety::Cause c) {
   char b[16];
   std::snprintf(b, sizeof b, "0x%04x", static_cast<unsigned>(c));
   return b;
+}
+
+// Diagnostics: per camera the frame with the chain's robot mask (blue), final foreground (person red, robot
+// yellow), track boxes (green detected, cyan held, red merged/coasting) and every person's representative pixel;
+// persons with their distance bounds go to stderr.
+void dump_chain(const std::string& dir, std::int64_t f, const safety::PersonChain& chain,
+                const std::array<sim::RenderedCamera, 2>& cams) {
+  for (std::size_t c = 0; c < 2; ++c) {
+    cv::Mat3b vis = cams[c].image.clone();
+    const cv::Mat1b& fg = chain.perception(c).foreground();
+    const cv::Mat1b& rm = chain.robot_mask(c);
+    for (int y = 0; y < vis.rows; ++y)
+      for (int x = 0; x < vis.cols; ++x) {
+        cv::Vec3b& p = vis(y, x);
+        if (fg(y, x) == 255) p = cv::Vec3b(0, 0, 255);
+        else if (fg(y, x) == 128) p = cv::Vec3b(0, 255, 255);
+        else if (rm(y, x) != 0) p = cv::Vec3b(static_cast<std::uint8_t>(p[0] / 2 + 127), p[1], p[2]);
+      }
+    for (const vision::Track& tr : chain.perception(c).tracks()) {
+      const cv::Scalar col = tr.support == vision::TrackSupport::kDetected ? cv::Scalar(0, 255, 0)
+                             : tr.support == vision::TrackSupport::kHeld   ? cv::Scalar(255, 255, 0)
+                                                                            : cv::Scalar(0, 0, 255);
+      cv::rectangle(vis, tr.box, col, 1);
+      cv::putText(vis, std::to_string(tr.id) + (tr.confirmed ? "" : "?") + (tr.artefact ? "a" : ""), tr.box.tl(),
+                  cv::FONT_HERSHEY_PLAIN, 1.0, col);
+    }
+    const auto& persons = chain.result().persons;
+    for (std::size_t i = 0; i < persons.size(); ++i)
+      if (persons[i].track[c] >= 0)
+        cv::circle(vis, cv::Point(static_cast<int>(persons[i].px[c].x()), static_cast<int>(persons[i].px[c].y())), 3,
+                   cv::Scalar(255, 0, 255), -1);
+    const std::string stem = dir + "/f" + std::to_string(f) + "_c" + std::to_string(c);
+    cv::imwrite(stem + ".png", vis);
+    cv::imwrite(stem + "_raw.png", chain.perception(c).raw_foreground());
+    cv::imwrite(stem + "_mean.png", chain.perception(c).background().mean_image());
+    // Per track: frame | raw foreground | model mean | final, around the box, 4x.
+    for (const vision::Track& tr : chain.perception(c).tracks()) {
+      const cv::Rect r = (tr.box + cv::Size(24, 24) - cv::Point(12, 12)) & cv::Rect(0, 0, vis.cols, vis.rows);
+      if (r.empty()) continue;
+      cv::Mat raw3, fin3, row;
+      cv::cvtColor(chain.perception(c).raw_foreground()(r), raw3, cv::COLOR_GRAY2BGR);
+      cv::cvtColor(chain.perception(c).foreground()(r), fin3, cv::COLOR_GRAY2BGR);
+      cv::hconcat(std::vector<cv::Mat>{cams[c].image(r), raw3, chain.perception(c).background().mean_image()(r), fin3},
+                  row);
+      cv::resize(row, row, {}, 4.0, 4.0, cv::INTER_NEAREST);
+      cv::imwrite(stem + "_t" + std::to_string(tr.id) + ".png", row);
+    }
+  }
+  const auto& persons = chain.result().persons;
+  for (std::size_t i = 0; i < persons.size(); ++i) {
+    const auto& p = persons[i];
+    std::fprintf(stderr, "dump f %lld person %zu tracks %d/%d cams %u lo %.3f hi %.3f px0 %.0f,%.0f px1 %.0f,%.0f\n",
+                 static_cast<long long>(f), i, p.track[0], p.track[1], static_cast<unsigned>(p.input.cameras),
+                 p.input.distance_lo_m, p.input.distance_hi_m, p.px[0].x(), p.px[0].y(), p.px[1].x(), p.px[1].y());
+  }
+  for (std::size_t c = 0; c < 2; ++c)
+    for (const vision::Track& tr : chain.perception(c).tracks())
+      std::fprintf(stderr, "dump f %lld cam %zu track %u conf %d art %d support %s box %d,%d %dx%d area %.0f "
+                   "travel %.1f dyn %.2f age %.1f s\n",
+                   static_cast<long long>(f), c, tr.id, tr.confirmed ? 1 : 0, tr.artefact ? 1 : 0,
+                   vision::to_string(tr.support), tr.box.x, tr.box.y, tr.box.width, tr.box.height,
+                   static_cast<double>(tr.area), static_cast<double>(tr.travel_px),
+                   static_cast<double>(tr.dynamic_share), static_cast<double>((chain.result().t - tr.born).count()) * 1e-9);
 }
 
 struct FaultRecord {
@@ -199,6 +267,7 @@ int run_safety(const SafetyOptions& o) {
       ++fault_frames[hex(d.cause) + " " + safety::cause_message(d.cause)];
       if (prev_out != safety::SafetyState::kFault || d.cause != prev_cause) faults.push_back({now.seconds(), d.cause});
     }
+    if (!o.dump_dir.empty() && f % o.dump_every == 0) dump_chain(o.dump_dir, f, *chain, out);
     if (o.trace)
       std::fprintf(stderr, "f %lld t %.3f %s cause %s set %u min_mm %d truth %.3f persons %zu valid %d\n",
                    static_cast<long long>(f), now.seconds(), safety::to_string(s), hex(d.cause).c_str(),
@@ -254,6 +323,9 @@ void register_safety(CLI::App& app, int& exit_code) {
   cmd->add_flag("--json", opts->json, "print one JSON object");
   cmd->add_option("--max-frames", opts->max_frames, "stop after this many frames");
   cmd->add_flag("--trace", opts->trace, "per-frame decisions on stderr");
+  cmd->add_option("--dump-dir", opts->dump_dir, "write the chain's masks and tracks as PNGs here, persons on stderr")
+      ->check(CLI::ExistingDirectory);
+  cmd->add_option("--dump-every", opts->dump_every, "dump every N-th frame")->check(CLI::PositiveNumber);
   cmd->callback([opts, &exit_code] { exit_code = run_safety(*opts); });
 }
 
