@@ -245,7 +245,8 @@ void read_timing(Section& s, TimingConfig& t, const CamerasConfig& cams) {
   }
 }
 
-void read_perception(Section& s, PerceptionConfig& p, const CamerasConfig& cams) {
+void read_perception(Section& s, PerceptionConfig& p, const CamerasConfig& cams, const std::string& base_dir) {
+  p.reference_file = resolve(base_dir, s.str("reference_file", ""));
   p.k_sigma = s.num("k_sigma", "sigma", 3.0, {1.0, 10.0});
   p.sigma_floor_dn = s.num("sigma_floor_dn", "DN", 2.0, {0.5, 50.0});
   p.global_change_fraction = s.num("global_change_fraction", "fraction", 0.5, {0.05, 1.0});
@@ -535,7 +536,7 @@ std::vector<ConfigError> read_all(const toml::table& table, const std::string& n
   };
   section("cameras", true, [&](Section& s) { read_cameras(s, c.cameras, base_dir); });
   section("timing", true, [&](Section& s) { read_timing(s, c.timing, c.cameras); });
-  section("perception", false, [&](Section& s) { read_perception(s, c.perception, c.cameras); });
+  section("perception", false, [&](Section& s) { read_perception(s, c.perception, c.cameras, base_dir); });
   section("robot", true, [&](Section& s) { read_robot(s, c.robot); });
   section("zones", true, [&](Section& s) { read_zones(s, c.zones, c.robot, c); });
   section("outputs", true, [&](Section& s) { read_outputs(s, c.outputs); });

@@ -62,6 +62,9 @@ struct PerceptionConfig {
   int phase1_frames = 60;                // frames of frame differencing before the mu/sigma model takes over
   double position_uncertainty_m = 0.15;  // Z_d: the stereo position error bound used in the separation
   double detection_capability_mm = 200.0;  // d (ISO 13855): whole-body detection; gives the intrusion distance C
+  // Commissioning reference of the empty workspace (config/reference_file.hpp; resolved against the config file's
+  // folder); empty: none, the model starts from the first frame. A reference that fails its checks stops the start.
+  std::string reference_file;
 };
 
 struct FieldSetConfig {

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <optional>
 
+#include "config/reference_file.hpp"
 #include "config/scenario_loader.hpp"
 #include "daemon/stdout_sink.hpp"
 #include "drivers/camera/replay_sources.hpp"
@@ -423,6 +424,23 @@ Expected<std::unique_ptr<Pipeline>, std::string> make_pipeline(const config::Dae
   if (!chain) return unexpected(std::string("perception chain: ") + safety::to_string(chain.error()));
   parts.chain = std::make_unique<safety::PersonChain>(std::move(*chain));
   parts.calibration_checksum = rig_checksum(rig);
+  std::string ref_desc = "no commissioning reference (the background model starts from the first frame)";
+  if (!cfg.perception.reference_file.empty()) {
+    // Fail closed: a reference of another size or calibration, or a damaged one, refuses the start.
+    const auto& m0 = rig.cameras[0].model;
+    const auto& m1 = rig.cameras[1].model;
+    if (m0.width() != m1.width() || m0.height() != m1.height())
+      return unexpected(std::string("perception.reference_file: the two cameras differ in size"));
+    auto ref = config::load_reference(cfg.perception.reference_file,
+                                      {m0.width(), m0.height(), parts.calibration_checksum});
+    if (!ref) return unexpected("perception.reference_file: " + ref.error().message);
+    for (std::size_t cam = 0; cam < 2; ++cam) {
+      const auto& rc = ref->cameras[cam];
+      if (auto st = parts.chain->set_reference(cam, rc.mean, rc.sigma, rc.known); !st)
+        return unexpected("perception.reference_file: camera " + std::to_string(cam) + ": " + safety::to_string(st.error()));
+    }
+    ref_desc = "commissioning reference " + cfg.perception.reference_file + " (" + std::to_string(ref->frames) + " frames)";
+  }
   auto monitor = safety::Monitor::create(to_monitor_config(cfg, parts.calibration_checksum));
   if (!monitor) return unexpected("safety monitor: " + monitor.error().message);
   parts.monitor = std::make_unique<safety::Monitor>(std::move(*monitor));
@@ -446,7 +464,8 @@ Expected<std::unique_ptr<Pipeline>, std::string> make_pipeline(const config::Dae
     parts.recorder = std::move(*rec);
     artefacts = "; annotated video and distance plot to " + cfg.daemon.output_folder;
   }
-  parts.description = desc + "; " + rig_desc + "; perception x2, stereo, distance, safety monitor; " + arm_desc + artefacts;
+  parts.description = desc + "; " + rig_desc + "; " + ref_desc + "; perception x2, stereo, distance, safety monitor; " +
+                      arm_desc + artefacts;
   return std::unique_ptr<Pipeline>(std::make_unique<SafetyPipeline>(std::move(parts), clock));
 }
 

@@ -1,5 +1,7 @@
 #include "daemon/safety_wiring.hpp"
 
+#include "config/reference_file.hpp"
+
 #include <array>
 #include <cmath>
 #include <string_view>
@@ -71,18 +73,8 @@ safety::ChainConfig to_chain_config(const config::DaemonConfig& c) {
 
 
 std::uint32_t rig_checksum(const vision::StereoRig& rig) noexcept {
-  // Every number of both cameras in a fixed order, hashed with the config checksum's FNV-1a.
-  std::array<double, 2 * 28> v{};
-  std::size_t n = 0;
-  for (const auto& cam : rig.cameras) {
-    const auto& m = cam.model.params();
-    for (double x : {m.fx, m.fy, m.cx, m.cy, m.k[0], m.k[1], m.k[2], m.k[3], static_cast<double>(m.width),
-                     static_cast<double>(m.height), m.max_incidence})
-      v[n++] = x;
-    const Eigen::Matrix4d T = cam.T_robot_camera.matrix();
-    for (int i = 0; i < 16; ++i) v[n++] = T.data()[i];
-  }
-  return checksum32(config::fnv1a64(std::string_view(reinterpret_cast<const char*>(v.data()), n * sizeof(double))));
+  // One definition, shared with the commissioning reference's header (config/reference_file.hpp).
+  return config::rig_checksum(rig);
 }
 
 std::string compare_robot(const config::RobotConfig& a, const SimRobotFacts& b) {

@@ -121,6 +121,18 @@ void PersonChain::reset() noexcept {
   clear_result();
 }
 
+// Commissioning reference (perception part; kept apart from the stereo/distance code of this file).
+Expected<void, ChainErrc> PersonChain::set_reference(std::size_t camera, const cv::Mat& mean_bgr,
+                                                     const cv::Mat& sigma_bgr, const cv::Mat1b& known) {
+  if (camera > 1) return unexpected(ChainErrc::kBadConfig);
+  auto r = perception_[camera].set_reference(mean_bgr, sigma_bgr, known);
+  if (!r) {
+    last_perception_error_ = r.error();
+    return unexpected(ChainErrc::kPerception);
+  }
+  return {};
+}
+
 void PersonChain::clear_result() noexcept {
   const MonoTime t = result_.t;
   result_ = ChainResult{};

@@ -117,6 +117,11 @@ class PersonChain {
   // Forgets both background models and all tracks (after a camera fault): the next pair is a first pair again.
   void reset() noexcept;
 
+  // Commissioning reference of camera `camera` (vision::PerceptionPipeline::set_reference): the empty workspace's
+  // mean and sigma (CV_32FC3) and known mask; used from the next first frame (start-up and after reset()).
+  [[nodiscard]] Expected<void, ChainErrc> set_reference(std::size_t camera, const cv::Mat& mean_bgr,
+                                                        const cv::Mat& sigma_bgr, const cv::Mat1b& known);
+
  private:
   PersonChain(const vision::StereoRig& rig, const ChainConfig& cfg, RobotModel robot,
               std::array<RobotMaskRenderer, 2> masks, std::array<vision::PerceptionPipeline, 2> perception);

@@ -38,6 +38,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "chain_eval.hpp"
+#include "sim_reference.hpp"
 #include "config/scenario_loader.hpp"
 #include "json_writer.hpp"
 #include "safety/diagnostics.hpp"
@@ -56,6 +57,9 @@ struct SafetyOptions {
   bool trace = false;
   std::string dump_dir;  // diagnostics: chain masks, tracks and persons every dump_every frames
   int dump_every = 30;
+  bool no_reference = false;  // start without the commissioning reference (to compare)
+  int reference_frames = 60;  // frames of the empty room recorded into the reference
+  std::string reference_file; // load this reference instead of recording one (the daemon's path)
 };
 
 using Clock = std::chrono::steady_clock;
@@ -145,6 +149,21 @@ int run_safety(const SafetyOptions& o) {
   const sim::ScenarioSpec* spec = &opened->spec;
   sim::Simulator& sim = *opened->sim;
   auto chain = std::move(opened->chain);
+  if (!o.no_reference) {
+    // The product path: the commissioning reference of the empty workspace, from a file (loaded and checked as
+    // the daemon does) or recorded from the scenario with its people and faults removed.
+    Expected<config::CommissioningReference, std::string> ref = unexpected(std::string());
+    if (!o.reference_file.empty()) {
+      const auto& m = sim.rig().cameras[0].model;
+      auto l = config::load_reference(o.reference_file, {m.width(), m.height(), config::rig_checksum(sim.rig())});
+      if (l) ref = std::move(*l);
+      else ref = unexpected(l.error().message);
+    } else {
+      ref = record_sim_reference(*spec, chain->config(), o.reference_frames);
+    }
+    if (!ref) return fail(ref.error());
+    if (auto a = apply_reference(*chain, *ref); !a) return fail(a.error());
+  }
   safety::MonitorConfig mcfg = safety::default_monitor_config();
   mcfg.restart.automatic_restart = true;
   auto monr = safety::Monitor::create(mcfg);
@@ -326,6 +345,11 @@ void register_safety(CLI::App& app, int& exit_code) {
   cmd->add_option("--dump-dir", opts->dump_dir, "write the chain's masks and tracks as PNGs here, persons on stderr")
       ->check(CLI::ExistingDirectory);
   cmd->add_option("--dump-every", opts->dump_every, "dump every N-th frame")->check(CLI::PositiveNumber);
+  cmd->add_flag("--no-reference", opts->no_reference, "no commissioning reference (the model starts from frame 0)");
+  cmd->add_option("--reference-frames", opts->reference_frames, "empty-room frames recorded into the reference")
+      ->check(CLI::Range(2, 600));
+  cmd->add_option("--reference", opts->reference_file, "load this commissioning reference file (safety-eval reference)")
+      ->check(CLI::ExistingFile);
   cmd->callback([opts, &exit_code] { exit_code = run_safety(*opts); });
 }
 

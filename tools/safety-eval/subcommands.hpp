@@ -12,5 +12,7 @@ void register_detect(CLI::App& app, int& exit_code);
 void register_distance(CLI::App& app, int& exit_code);
 // safety: simulator -> person chain -> safety monitor on a fake clock (issue 5).
 void register_safety(CLI::App& app, int& exit_code);
+// reference: records the commissioning reference file from the simulator.
+void register_reference(CLI::App& app, int& exit_code);
 
 }  // namespace safetyd::eval
