@@ -11,6 +11,7 @@
 #include "safety/person_chain.hpp"
 #include "sim/simulator.hpp"
 #include "tools/safety-eval/chain_eval.hpp"
+#include "tools/safety-eval/sim_reference.hpp"
 
 namespace safetyd::safety {
 namespace {
@@ -58,6 +59,45 @@ TEST(PersonChainScenario, LowerBoundNeverAboveTruthAndThePersonIsLocated) {
   ASSERT_GT(visible, 30);
   EXPECT_GE(located, static_cast<int>(std::ceil(0.99 * visible))) << located << " of " << visible;
   EXPECT_GT(stereo, tracked / 2);
+}
+
+// The commissioning reference (the room recorded empty, as the installer does) lets the chain find a person who
+// stands still near the robot from the very first frame: without it, frame differencing cannot see them and the
+// model would learn them. Truth: the simulator's person pixels and exact distances.
+TEST(PersonChainScenario, PersonPresentFromTheFirstFrameIsFoundWithTheReference) {
+  const std::string file = std::string(SAFETYD_SOURCE_DIR) + "/config/scenarios/present_at_start.toml";
+  auto spec = config::load_scenario(file);
+  ASSERT_TRUE(spec) << spec.error().to_string();
+  auto simr = sim::Simulator::create(*spec);
+  ASSERT_TRUE(simr);
+  sim::Simulator& sim = *simr;
+  const ChainConfig cfg = eval::chain_config_for(*spec);
+  auto chainr = PersonChain::create(sim.rig(), cfg);
+  ASSERT_TRUE(chainr);
+  auto chain = std::make_unique<PersonChain>(std::move(chainr).value());
+  auto ref = eval::record_sim_reference(*spec, cfg, 60);
+  ASSERT_TRUE(ref) << ref.error();
+  ASSERT_TRUE(eval::apply_reference(*chain, *ref));
+  std::array<sim::RenderedCamera, 2> out;
+  sim::FrameTruth truth;
+  sim.allocate(out, truth);
+  int frames = 0, located = 0;
+  // The person stands still at the first waypoint for 12 s; 3 s are enough to show they are never lost.
+  for (std::int64_t f = 0; f < 90; ++f) {
+    sim.render(f, out, truth);
+    ASSERT_TRUE(chain->process(out[0].image, truth.timestamp, out[1].image, truth.timestamp, truth.joint_rad));
+    ASSERT_EQ(truth.people.size(), 1u);
+    if (f < 2) continue;  // a track is confirmed on its second detection
+    ++frames;
+    const PersonEstimate* best = nullptr;
+    for (const auto& p : chain->result().persons)
+      if (eval::true_person_of(p, out) == 1 && (best == nullptr || p.distance.lower_m < best->distance.lower_m))
+        best = &p;
+    if (best == nullptr) continue;
+    ++located;
+    EXPECT_LE(best->distance.lower_m, truth.people[0].min_distance_m + 0.15) << "frame " << f;
+  }
+  EXPECT_GE(located, static_cast<int>(std::ceil(0.99 * frames))) << located << " of " << frames;
 }
 
 }  // namespace

@@ -25,9 +25,11 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <tuple>
 #include <vector>
 
 #include "config/calibration_io.hpp"
+#include "config/reference_file.hpp"
 
 extern char** environ;
 
@@ -206,6 +208,37 @@ TEST_F(SafetydBinary, RefusesToStartWhenAnEnabledOutputCannotBeOpened) {
   EXPECT_EQ(run({SAFETYD_BINARY, "--config", cfg.string()}, dir_, out, err), 1);
   EXPECT_NE(err.find("cannot start: outputs.can safetyd-nocan"), std::string::npos) << err;
   EXPECT_EQ(out.find("decision "), std::string::npos) << out;
+}
+
+TEST_F(SafetydBinary, RefusesToStartWithAReferenceOfAnotherCalibrationOrSize) {
+  // Fail closed: a commissioning reference recorded with another calibration (or image size) stops the start-up
+  // with a message naming it; nothing is decided from it.
+  make_frames(3);
+  for (const auto& [w, h, cal, expect] :
+       {std::tuple<int, int, std::uint32_t, std::string>{64, 48, 0xdeadbeefU, "calibration checksum 0xdeadbeef"},
+        std::tuple<int, int, std::uint32_t, std::string>{32, 24, 0xdeadbeefU, "recorded at 32x24, the cameras give 64x48"}}) {
+    config::CommissioningReference r;
+    r.width = w;
+    r.height = h;
+    r.calibration_checksum = cal;
+    r.frames = 2;
+    for (auto& c : r.cameras) {
+      c.mean = cv::Mat(h, w, CV_32FC3, cv::Scalar::all(100));
+      c.sigma = cv::Mat(h, w, CV_32FC3, cv::Scalar::all(2));
+      c.known = cv::Mat1b(h, w, static_cast<std::uint8_t>(255));
+    }
+    ASSERT_TRUE(config::save_reference((dir_ / "ref.bin").string(), r));
+    std::string text = config_text();
+    const std::string key = "[perception]\n";
+    text.replace(text.find(key), key.size(), key + "reference_file = \"ref.bin\"\n");
+    const fs::path cfg = write_config(text);
+    std::string out, err;
+    EXPECT_EQ(run({SAFETYD_BINARY, "--config", cfg.string()}, dir_, out, err), 1) << err;
+    EXPECT_NE(err.find("cannot start: perception.reference_file: commissioning reference " + (dir_ / "ref.bin").string()),
+              std::string::npos) << err;
+    EXPECT_NE(err.find(expect), std::string::npos) << err;
+    EXPECT_EQ(out.find("decision "), std::string::npos) << out;
+  }
 }
 
 TEST_F(SafetydBinary, PrintSchema) {

@@ -278,5 +278,54 @@ TEST(Perception, IgnoresChangesOutsideTheImageCircle) {
   }
 }
 
+// Fail closed at the arm: a person who walks up to the arm and stands partly in front of it (inside the robot
+// mask) stays a confirmed person track on the pixels outside the mask, in every frame, and never an artefact.
+TEST(Perception, PersonTouchingAndOccludingTheArmStaysAPerson) {
+  Sequence s;
+  PerceptionPipeline p = make(s.cam);
+  const cv::Rect arm(300, 200, 60, 120);
+  cv::Mat1b robot(480, 640, static_cast<std::uint8_t>(0));
+  robot(arm).setTo(255);
+  for (int f = 0; f < 200; ++f) {
+    s.render(nullptr);
+    cv::rectangle(s.frame, arm, cv::Scalar(200, 200, 205), cv::FILLED);  // the arm
+    // Walks in from the left until it overlaps the arm by 12 px, then stands there.
+    const int x = std::min(180 + 2 * std::max(0, f - 80), arm.x - 26 + 12);
+    const cv::Rect person(x, 210, 26, 70);
+    if (f >= 80) {
+      cv::Mat3b t = s.frame.clone();
+      test::draw_target(t, nullptr, person, kTorso, kHead);
+      t.copyTo(s.frame);
+    }
+    ASSERT_TRUE(p.process(s.frame, test::frame_time(f), robot));
+    if (f >= 84) {
+      const cv::Rect outside = person & cv::Rect(0, 0, arm.x, 480);
+      const Track* t = track_over(p, outside);
+      ASSERT_NE(t, nullptr) << f;
+      EXPECT_TRUE(t->confirmed) << f;
+      EXPECT_FALSE(t->artefact) << f;
+    }
+  }
+}
+
+// A static object that keeps changing its look in place (a blinking screen) is not a person: its tracks become
+// artefacts and none stays as a confirmed person track (the stale "merged" track that never expired, issue 5).
+TEST(Perception, BlinkingScreenLeavesNoPersonTrack) {
+  Sequence s;
+  PerceptionPipeline p = make(s.cam);
+  const cv::Rect screen(420, 150, 30, 20);
+  int person_tracks_late = 0;
+  for (int f = 0; f < 600; ++f) {
+    s.render(nullptr);
+    const bool bright = f >= 40 && (f / 45) % 2 == 1;  // 1.5 s on, 1.5 s off
+    cv::rectangle(s.frame, screen, bright ? cv::Scalar(235, 235, 235) : cv::Scalar(40, 40, 40), cv::FILLED);
+    ASSERT_TRUE(p.process(s.frame, test::frame_time(f), {}));
+    if (f >= 480)
+      for (const Track& t : p.tracks())
+        if (t.confirmed && !t.artefact && (t.box & screen).area() > 0) ++person_tracks_late;
+  }
+  EXPECT_EQ(person_tracks_late, 0);
+}
+
 }  // namespace
 }  // namespace safetyd::vision
