@@ -148,14 +148,17 @@ Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& 
   };
   constexpr std::uint8_t kClaimNone = 0, kClaimPerson = 1, kClaimArtefact = 2;
   std::array<std::uint8_t, BlobExtractor::kMaxBlobs> blob_claim{};
-  // Only a blob another track claimed can carry an unmatched track (a group). A blob nobody claimed that lies on
-  // a track's prediction is that object with a changed look (a blinking screen, a light): it starts a track of its
+  std::array<std::uint8_t, BlobExtractor::kMaxBlobs> blob_covers{};  // unmatched confirmed tracks it covers
+  // Only a group carries an unmatched track: a blob another (non-artefact) track claimed, or a blob nobody claimed
+  // that covers the predictions of two or more confirmed tracks (people crossing). A blob nobody claimed that lies
+  // on one track's prediction is that object with a changed look (a blinking screen, a light): it starts a track of its
   // own while the old one coasts and expires. Otherwise the unclaimed blob would keep the old track "merged" with a
   // frozen box, area and flicker share for ever, and (as a group) never start the track that could learn it is an
   // artefact: a false track that never expires (empty_room, issue 5).
   const auto covered_by_blob = [&](std::size_t i) {
     for (std::size_t j = 0; j < blobs.size(); ++j)
-      if (blob_claim[j] == kClaimPerson && covers(j, i)) return true;
+      if ((blob_claim[j] == kClaimPerson || (blob_claim[j] == kClaimNone && blob_covers[j] >= 2)) && covers(j, i))
+        return true;
     return false;
   };
   // An unmatched track that never travelled and whose predicted box lies (almost) inside a blob claimed by an
@@ -227,6 +230,9 @@ Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& 
     blob_claim[j] = blob_track[j] < 0 ? kClaimNone
                     : tracks_[static_cast<std::size_t>(blob_track[j])].artefact ? kClaimArtefact
                                                                                 : kClaimPerson;
+  for (std::size_t j = 0; j < blobs.size(); ++j)
+    for (std::size_t i = 0; i < tracks_.size(); ++i)
+      if (tracks_[i].blob < 0 && tracks_[i].confirmed && covers(j, i)) ++blob_covers[j];
 
   // 4. Unmatched tracks: merged, held or coasting; tentative ones that miss are dropped.
   for (std::size_t i = 0; i < tracks_.size();) {
