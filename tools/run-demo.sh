@@ -9,7 +9,9 @@ cd "$(dirname "$0")/.."
 bash tools/install-deps.sh
 build=${SAFETYD_DEMO_BUILD:-build/release}
 cmake --preset release -B "$build" >/dev/null
-cmake --build "$build" --target safetyd safetyctl -j "$(nproc)"
+cmake --build "$build" --target safetyd safetyctl safety-eval -j "$(nproc)"
 mkdir -p out/demo
 "$build/daemon/safetyd/safetyd" --check-config config/demo.toml
+# Commissioning: the empty room (the scenario without its people) recorded once into the reference the daemon loads.
+"$build/tools/safety-eval/safety-eval" reference --config config/demo.toml --frames 60 --out out/demo/reference.bin
 exec "$build/daemon/safetyd/safetyd" --config config/demo.toml "$@"
