@@ -10,6 +10,10 @@
 // the frame whose content the camera shows + 1 (a frozen camera repeats it), captured at the frame time; chain
 // processing counts as within its deadline; checksums match. The decision for frame f is made at f's time.
 //
+// Commissioning reference (the daemon's perception.reference_file): by default recorded from the scenario with its
+// people and camera faults removed (--reference-frames, default 60 = 2 s; sim_reference.hpp), or loaded from a file
+// through the daemon's loader (--reference FILE); --no-reference starts the models from the first frame instead.
+//
 // Definitions (truth = the simulator's exact minimum distance per person; P = protective_m of the field set the
 // decision reports as active; S_s = the stop distance of that set's speed level, SeparationConfig::levels):
 //   protective_entries  per person: the frames at which its true distance falls below P (from >= P, or on its first
