@@ -358,14 +358,23 @@ void PersonChain::remember_prior(std::size_t c, int id, const vision::PositionIn
 
 bool PersonChain::emit_person(const std::array<std::int32_t, 2>& track, const std::array<int, 2>& px_index,
                               std::uint8_t cameras, bool ambiguous,
-                              const DistanceInterval* nominal_override) noexcept {
+                              const DistanceInterval* nominal_override, const Eigen::Vector3d* point) noexcept {
   PersonEstimate est;
   est.track = track;
   est.ambiguous = ambiguous;
   est.input.track_id = track[0] >= 0 ? track[0] : 1000 + track[1];
   est.input.cameras = cameras;
   for (std::size_t c = 0; c < 2; ++c)
-    if (px_index[c] >= 0) est.px[c] = candidates_[c][static_cast<std::size_t>(px_index[c])].px;
+    if (px_index[c] >= 0) {
+      const vision::MatchCandidate& cand = candidates_[c][static_cast<std::size_t>(px_index[c])];
+      est.px[c] = cand.px;
+      // build_candidates widens the bound only for pixels it did not measure in this frame.
+      est.held[c] = cand.noise.bound_px > cfg_.pixel_noise.bound_px;
+    }
+  if (point != nullptr) {
+    est.triangulated = true;
+    est.point = *point;
+  }
   auto d = min_distance(std::span<const vision::PositionInterval>(regions_.begin(), regions_.size()), pose_);
   if (!d) {
     // No usable region: the person is somewhere, position unknown: counts as touching the robot.
@@ -476,10 +485,12 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
     bool stereo_ok = false;
     DistanceInterval nominal{};
     bool have_nominal = false;
+    Eigen::Vector3d stereo_point(0, 0, 0);
     if (!m.parallel) {
       auto sp = vision::triangulate(rig_, {a.px, b.px}, {a.noise, b.noise}, cfg_.match.triangulation);
       if (sp && finite(sp->point)) {
         stereo_ok = true;
+        stereo_point = sp->point;
         column_regions(sp->region, cfg_.body_radius_m);
         // Nominal: the body axis through the triangulated point, minus a typical body radius.
         vision::PositionInterval axis = sp->region;
@@ -502,7 +513,9 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
       const bool ok1 = single_regions(1, m.index1, t, clamped);
       if (!ok0 && !ok1) regions_.clear();
     }
-    if (!emit_person({a.id, b.id}, {m.index0, m.index1}, 2, m.ambiguous, have_nominal ? &nominal : nullptr)) break;
+    if (!emit_person({a.id, b.id}, {m.index0, m.index1}, 2, m.ambiguous, have_nominal ? &nominal : nullptr,
+                     stereo_ok ? &stereo_point : nullptr))
+      break;
     if (stereo_ok) ++result_.stereo_matched;
     else ++result_.single_camera;
   }
@@ -518,7 +531,7 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
                                                        : std::array<std::int32_t, 2>{-1, id};
       const std::array<int, 2> pxi = c == 0 ? std::array<int, 2>{static_cast<int>(k), -1}
                                             : std::array<int, 2>{-1, static_cast<int>(k)};
-      if (!emit_person(track, pxi, 1, false, nullptr)) break;
+      if (!emit_person(track, pxi, 1, false, nullptr, nullptr)) break;
       ++result_.single_camera;
     }
   }

@@ -80,6 +80,9 @@ struct PersonEstimate {
   std::array<std::int32_t, 2> track{-1, -1};  // track id in each camera, -1 when not seen there
   bool ambiguous = false;                     // stereo match chosen by the nearer-wins rule
   std::array<Eigen::Vector2d, 2> px{Eigen::Vector2d(0, 0), Eigen::Vector2d(0, 0)};  // representative pixels
+  std::array<bool, 2> held{false, false};  // px carried from an earlier frame (held, merged or coasting track)
+  bool triangulated = false;               // a stereo point was found (point is valid)
+  Eigen::Vector3d point{0, 0, 0};          // the triangulated body point, robot frame
 };
 
 struct ChainResult {
@@ -155,7 +158,7 @@ class PersonChain {
   [[nodiscard]] bool single_regions(std::size_t c, std::size_t k, MonoTime t, bool& far_clamped) noexcept;
   void remember_prior(std::size_t c, int id, const vision::PositionInterval& region, MonoTime t) noexcept;
   bool emit_person(const std::array<std::int32_t, 2>& track, const std::array<int, 2>& px_index, std::uint8_t cameras, bool ambiguous,
-                   const DistanceInterval* nominal_override) noexcept;
+                   const DistanceInterval* nominal_override, const Eigen::Vector3d* point) noexcept;
 
   std::array<std::array<TrackMemory, vision::Tracker::kMaxTracks>, 2> memory_{};
   std::array<FixedVector<vision::MatchCandidate, vision::kMaxStereoCandidates>, 2> candidates_{};

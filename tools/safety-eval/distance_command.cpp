@@ -14,6 +14,15 @@
 //   located_share                       instances with >= 200 visible pixels in some camera, after the warm-up,
 //                                       that the chain associated with the person
 //   ms_per_pair_median/p99              PersonChain::process, single thread
+//   error_budget                        instances outside max(0.10 m, 5 %) (or not located) by cause, first that
+//                                       applies: no_track (no chain person associated); one_camera (one-camera
+//                                       bound); wrong_match (the two pixels lie on different true people or one on
+//                                       none); held_pixel (a pixel carried from an earlier frame: timing);
+//                                       triangulation (the stereo point lies off the true body: more than 0.35 m
+//                                       horizontally from its axis or outside its height); nearest_point (the
+//                                       stereo point is on the body, the error is in which body point was taken
+//                                       and the body model around it); no_point (two cameras, no triangulation).
+//                                       Each cause: count, share of instances, median signed error (m).
 // Association: the true person whose pixels (person_index) lie at the estimate's representative pixel.
 #include <algorithm>
 #include <chrono>
@@ -48,6 +57,28 @@ struct DistanceOptions {
 };
 
 using Clock = std::chrono::steady_clock;
+
+enum Cause : std::size_t { kNoTrack, kOneCamera, kWrongMatch, kHeldPixel, kTriangulation, kNearestPoint, kNoPoint,
+                           kCauses };
+constexpr std::array<const char*, kCauses> kCauseName{"no_track",      "one_camera",    "wrong_match", "held_pixel",
+                                                      "triangulation", "nearest_point", "no_point"};
+
+// The true person (1-based, 0 none) at or within search_px of px in one camera.
+int person_at(const sim::RenderedCamera& cam, const Eigen::Vector2d& px, int search_px = 4) {
+  const cv::Mat1b& idx = cam.person_index;
+  const int u = static_cast<int>(std::lround(px.x())), v = static_cast<int>(std::lround(px.y()));
+  int best = 0, best_d2 = std::numeric_limits<int>::max();
+  for (int dy = -search_px; dy <= search_px; ++dy)
+    for (int dx = -search_px; dx <= search_px; ++dx) {
+      const int x = u + dx, y = v + dy;
+      if (x < 0 || y < 0 || x >= idx.cols || y >= idx.rows || idx(y, x) == 0) continue;
+      if (dx * dx + dy * dy < best_d2) {
+        best_d2 = dx * dx + dy * dy;
+        best = idx(y, x);
+      }
+    }
+  return best;
+}
 
 double quantile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
@@ -84,6 +115,8 @@ int run_distance(const DistanceOptions& o) {
   std::int64_t max_over_frame = -1;
   std::string first_error;
   TimingStats times;
+  std::array<std::vector<double>, kCauses> cause_err;
+  std::size_t max_over_cause = kCauses;
   for (std::int64_t f = o.first_frame; f < end; ++f) {
     sim.render(f, out, truth);
     const auto t0 = Clock::now();
@@ -152,13 +185,32 @@ int run_distance(const DistanceOptions& o) {
       }
       if (!(d >= 0.5 && d <= 5.0)) continue;
       ++instances;
+      std::size_t cause = kNoTrack;
+      if (best != nullptr) {
+        const int pk = static_cast<int>(k + 1);
+        if (best->input.cameras < 2) cause = kOneCamera;
+        else if (person_at(out[0], best->px[0]) != pk || person_at(out[1], best->px[1]) != pk) cause = kWrongMatch;
+        else if (best->held[0] || best->held[1]) cause = kHeldPixel;
+        else if (!best->triangulated) cause = kNoPoint;
+        else {
+          const Eigen::Vector3d& X = best->point;
+          const bool on_body = (X.head<2>() - tp.position_m.head<2>()).norm() <= 0.35 && X.z() >= -0.05 && X.z() <= 2.0;
+          cause = on_body ? kNearestPoint : kTriangulation;
+        }
+      }
       const double lower = best != nullptr ? best->distance.lower_m : any_lower;
       if (std::isfinite(lower) && lower - d > max_over) {
         max_over = lower - d;
         max_over_truth = d;
         max_over_frame = f;
+        max_over_cause = cause;
       }
-      if (best == nullptr) continue;
+      if (best == nullptr) {
+        cause_err[kNoTrack].push_back(std::numeric_limits<double>::quiet_NaN());
+        continue;
+      }
+      if (std::abs(best->distance.nominal_m - d) > std::max(0.10, 0.05 * d))
+        cause_err[cause].push_back(best->distance.nominal_m - d);
       ++located;
       if (best->input.cameras < 2) ++single;
       const double e = std::abs(best->distance.nominal_m - d);
@@ -194,6 +246,16 @@ int run_distance(const DistanceOptions& o) {
     j.field("ms_per_pair_median", times.median()).field("ms_per_pair_p99", times.p99());
     j.field("errors", errors);
     if (errors > 0) j.field("first_error", first_error);
+    j.field("max_overestimate_cause", max_over_cause < kCauses ? kCauseName[max_over_cause] : "none");
+    for (std::size_t c = 0; c < kCauses; ++c) {
+      std::vector<double> e;
+      for (double x : cause_err[c])
+        if (std::isfinite(x)) e.push_back(x);
+      const std::string key = std::string("budget_") + kCauseName[c];
+      j.field(key + "_n", static_cast<std::uint64_t>(cause_err[c].size()));
+      j.field(key + "_share", share(cause_err[c].size(), instances));
+      j.field(key + "_median_m", quantile(e, 0.5));
+    }
     std::cout << j.str() << "\n";
   } else {
     std::printf("scenario %s: %lld frames, %llu instances in 0.5-5 m, %llu located\n", spec->name.c_str(),
@@ -211,6 +273,10 @@ int run_distance(const DistanceOptions& o) {
                 share(visible_located, visible), static_cast<unsigned long long>(visible),
                 static_cast<unsigned long long>(evidence_invalid), times.median(), times.p99(),
                 static_cast<unsigned long long>(errors));
+    std::printf("  outside target by cause (share of %llu instances):", static_cast<unsigned long long>(instances));
+    for (std::size_t c = 0; c < kCauses; ++c)
+      std::printf(" %s %.3f", kCauseName[c], share(cause_err[c].size(), instances));
+    std::printf("; max overestimate from %s\n", max_over_cause < kCauses ? kCauseName[max_over_cause] : "none");
   }
   return errors > 0 ? 1 : 0;
 }
