@@ -92,6 +92,9 @@ Expected<PersonChain, ChainErrc> PersonChain::create(const vision::StereoRig& ri
     const auto& model = rig.cameras[c].model;
     chain.masks_[c] = cv::Mat1b(model.height(), model.width(), static_cast<std::uint8_t>(0));
     chain.mask_scratch_[c] = cv::Mat1b(model.height(), model.width(), static_cast<std::uint8_t>(0));
+    chain.explained_[c] = cv::Mat1b(model.height(), model.width(), static_cast<std::uint8_t>(0));
+    chain.explained_integral_[c] = cv::Mat1i(model.height() + 1, model.width() + 1, 0);
+    cv::compare(chain.perception_[c].valid_mask(), 0, chain.invalid_[c], cv::CMP_EQ);
   }
   // The robot must not contain a camera: check at the zero pose (the column stands between the cameras).
   auto zero = chain.robot_.pose(std::array<double, kArmJoints>{});
@@ -301,7 +304,10 @@ void PersonChain::column_regions(const vision::PositionInterval& r, double body_
     col.far = Eigen::Vector3d(m.x(), m.y(), top);
     col.nominal = col.far;
     col.radius = r.radius + half + body_radius;
-    if (!regions_.push_back(col)) return;
+    if (!regions_.push_back(col)) {
+      overflow_ = true;  // a dropped column would leave part of the body out of the bound: fail closed
+      return;
+    }
   }
 }
 
@@ -326,6 +332,20 @@ void PersonChain::add_region_bounds(Box3& box, bool& first) const noexcept {
   }
 }
 
+void PersonChain::build_explained(std::size_t c) noexcept {
+  if (explained_ready_[c]) return;
+  // Every track's box, held and unconfirmed ones too: a person the tracker holds may not be foreground any more.
+  FixedVector<cv::Rect, vision::Tracker::kMaxTracks> boxes;
+  const auto& tracks = perception_[c].tracks();
+  for (std::size_t i = 0; i < tracks.size(); ++i)
+    if (!boxes.push_back(tracks[i].box)) break;
+  const cv::Mat1b no_robot;
+  vision::build_view_evidence(perception_[c].foreground(), cfg_.use_robot_mask ? masks_[c] : no_robot, invalid_[c],
+                              std::span<const cv::Rect>(boxes.begin(), boxes.size()), explained_[c],
+                              explained_integral_[c]);
+  explained_ready_[c] = true;
+}
+
 // One-camera region of candidate `k` of camera `c`, narrowed by the track's last stereo region if it has one.
 bool PersonChain::single_regions(std::size_t c, std::size_t k, MonoTime t, bool& far_clamped) noexcept {
   const vision::MatchCandidate& cand = candidates_[c][k];
@@ -339,12 +359,56 @@ bool PersonChain::single_regions(std::size_t c, std::size_t k, MonoTime t, bool&
   if (!ray) return false;
   vision::PositionInterval region = *ray;
   const TrackMemory* mem = memory_for(c, static_cast<std::uint32_t>(cand.id), false);
+  have_single_nominal_ = false;
   if (mem != nullptr && mem->has_prior) {
     const double dt = std::max(0.0, static_cast<double>((t - mem->prior_t).count()) * 1e-9);
     if (auto nr = vision::narrow_by_prior(region, mem->prior, cfg_.max_person_speed_mps * dt)) region = *nr;
   }
   far_clamped = far_clamped || region.far_clamped;
-  column_regions(region, cfg_.body_radius_m);
+  // Negative evidence: the other camera, detecting validly, saw nobody where it could see. What it could not see
+  // (hidden by the robot, outside its view, or where it does see something) stays in the region.
+  const std::size_t o = 1 - c;
+  std::array<vision::PositionInterval, 2> pieces;
+  std::size_t n = 0;
+  if (cfg_.carve_single_camera && view_usable_[o]) {
+    build_explained(o);
+    vision::CarveParams cp;
+    cp.body_radius_m = cfg_.body_radius_m;
+    cp.bound_px = cfg_.pixel_noise.bound_px;
+    n = vision::carve_by_other_view(region, rig_.cameras[o], explained_integral_[o], cp, pieces);
+  }
+  if (n == 0) {
+    // Not carved, or the other view rules out the whole stretch (a contradiction: keep all of it).
+    pieces[0] = region;
+    n = 1;
+  }
+  for (std::size_t i = 0; i < n; ++i) column_regions(pieces[i], cfg_.body_radius_m);
+  if (mem != nullptr && mem->has_prior) {
+    // Best single estimate: the kept ray point nearest the last stereo point.
+    Eigen::Vector3d best = pieces[0].near;
+    double best_d = kInf;
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3d ab = pieces[i].far - pieces[i].near;
+      const double l2 = ab.squaredNorm();
+      const double s = l2 > 0.0 ? std::clamp((mem->prior.nominal - pieces[i].near).dot(ab) / l2, 0.0, 1.0) : 0.0;
+      const Eigen::Vector3d p = pieces[i].near + s * ab;
+      const double dd = (p - mem->prior.nominal).norm();
+      if (dd < best_d) {
+        best_d = dd;
+        best = p;
+      }
+    }
+    vision::PositionInterval axis = region;
+    axis.source = vision::PositionSource::kStereo;  // a point estimate: min_distance keeps its nominal
+    axis.near = Eigen::Vector3d(best.x(), best.y(), std::min(cfg_.workspace.z_min_m, best.z()));
+    axis.far = best;
+    axis.nominal = best;
+    axis.radius = cfg_.body_nominal_radius_m;
+    if (auto dn = min_distance(axis, pose_)) {
+      single_nominal_ = *dn;
+      have_single_nominal_ = true;
+    }
+  }
   return true;
 }
 
@@ -463,6 +527,8 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
       result_.rebuild_duration = std::max(result_.rebuild_duration, times[c] - rebuild_since_[c]);
     }
     build_candidates(c);
+    explained_ready_[c] = false;
+    view_usable_[c] = step->detection_valid && result_.health_ok[c] && !rebuild_active_[c];
   }
   prev_pose_ = pose_;
   have_prev_pose_ = true;
@@ -531,7 +597,7 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
                                                        : std::array<std::int32_t, 2>{-1, id};
       const std::array<int, 2> pxi = c == 0 ? std::array<int, 2>{static_cast<int>(k), -1}
                                             : std::array<int, 2>{-1, static_cast<int>(k)};
-      if (!emit_person(track, pxi, 1, false, nullptr, nullptr)) break;
+      if (!emit_person(track, pxi, 1, false, have_single_nominal_ ? &single_nominal_ : nullptr, nullptr)) break;
       ++result_.single_camera;
     }
   }

@@ -58,6 +58,9 @@ struct ChainConfig {
   double min_top_height_m = 0.8;
   // Held, merged or coasting tracks (no blob this frame): the pixel bound is multiplied by this.
   double coast_bound_factor = 2.0;
+  // One-camera regions are cut to the stretch the other camera could not see without detecting someone
+  // (vision::carve_by_other_view), when that camera's detection is valid and its image healthy.
+  bool carve_single_camera = true;
 
   [[nodiscard]] bool valid() const noexcept;
 };
@@ -147,7 +150,7 @@ class PersonChain {
     vision::PositionInterval prior;
     MonoTime prior_t{};
   };
-  static constexpr std::size_t kMaxRegions = 48;
+  static constexpr std::size_t kMaxRegions = 72;  // two one-camera regions of 2 carved pieces x 16 columns
 
   void clear_result() noexcept;
   [[nodiscard]] bool scan_extreme(std::size_t c, const cv::Rect& box, Eigen::Vector2d& out) const noexcept;
@@ -156,6 +159,10 @@ class PersonChain {
   void column_regions(const vision::PositionInterval& r, double body_radius) noexcept;
   void add_region_bounds(Box3& box, bool& first) const noexcept;
   [[nodiscard]] bool single_regions(std::size_t c, std::size_t k, MonoTime t, bool& far_clamped) noexcept;
+  // Set by single_regions when the track has a stereo prior: the best single estimate (the ray point nearest the
+  // prior's point). A nominal only; the bound is the region.
+  bool have_single_nominal_ = false;
+  DistanceInterval single_nominal_{};
   void remember_prior(std::size_t c, int id, const vision::PositionInterval& region, MonoTime t) noexcept;
   bool emit_person(const std::array<std::int32_t, 2>& track, const std::array<int, 2>& px_index, std::uint8_t cameras, bool ambiguous,
                    const DistanceInterval* nominal_override, const Eigen::Vector3d* point) noexcept;
@@ -168,6 +175,14 @@ class PersonChain {
   bool overflow_ = false;
   bool unlocated_ = false;
   std::array<cv::Mat1b, 2> mask_scratch_;  // the previous pose's mask (the arm's sweep between two frames)
+  // Per camera, built on first use in a pair: where a person could be without that camera reporting nobody
+  // (foreground, track boxes, the robot, outside the image circle), and its integral image (one-camera carving).
+  void build_explained(std::size_t c) noexcept;
+  std::array<cv::Mat1b, 2> explained_;
+  std::array<cv::Mat1b, 2> invalid_;  // outside the image circle (once, at create)
+  std::array<cv::Mat1i, 2> explained_integral_;
+  std::array<bool, 2> explained_ready_{false, false};
+  std::array<bool, 2> view_usable_{false, false};  // detection valid, healthy, not rebuilding: negative evidence
   RobotPose prev_pose_{};
   bool have_prev_pose_ = false;
   std::array<bool, 2> have_time_{false, false};

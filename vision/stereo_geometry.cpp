@@ -346,4 +346,110 @@ std::optional<PositionInterval> narrow_by_prior(const PositionInterval& ray_regi
   return r;
 }
 
+namespace {
+
+// True when camera `other` could have missed a body point at X: its image disc touches a 1 of the mask, leaves the
+// image or the field of view.
+bool could_hide(const Eigen::Vector3d& X, double extra_radius_m, const CameraCalibration& other,
+                const cv::Mat1i& integral, const CarveParams& p) {
+  const Eigen::Vector3d x_cam = other.T_robot_camera.inverse() * X;
+  const double range = x_cam.norm();
+  if (!(range > 1e-6)) return true;
+  const auto q = other.model.project(x_cam);
+  if (!q) return true;
+  // Smallest angle per pixel at q (the larger pixel count: a wider disc keeps more).
+  const auto& kp = other.model.params();
+  const double f = std::max(kp.fx, kp.fy);
+  const double theta = std::atan2(x_cam.head<2>().norm(), x_cam.z());
+  const double radial = 1.0 / (f * other.model.distortion_derivative(theta));
+  const double dist = other.model.distort(theta);
+  const double tangential = theta > 1e-9 ? std::sin(theta) / (f * dist) : 1.0 / f;
+  const double rad_per_px = std::min(radial, tangential);
+  const double ang = std::atan2(p.body_radius_m + extra_radius_m, range);
+  const double r_px = ang / rad_per_px + p.bound_px;
+  const int rows = integral.rows - 1, cols = integral.cols - 1;
+  const int x0 = static_cast<int>(std::floor(q->x() - r_px)), x1 = static_cast<int>(std::ceil(q->x() + r_px));
+  const int y0 = static_cast<int>(std::floor(q->y() - r_px)), y1 = static_cast<int>(std::ceil(q->y() + r_px));
+  if (x0 < 0 || y0 < 0 || x1 >= cols || y1 >= rows) return true;
+  // The square around the disc: a superset, so more is kept.
+  const int sum = integral(y1 + 1, x1 + 1) - integral(y0, x1 + 1) - integral(y1 + 1, x0) + integral(y0, x0);
+  return sum > 0;
+}
+
+}  // namespace
+
+void build_view_evidence(const cv::Mat1b& foreground, const cv::Mat1b& robot, const cv::Mat1b& invalid,
+                         std::span<const cv::Rect> boxes, cv::Mat1b& scratch, cv::Mat1i& explained_integral) {
+  // Plain loops instead of cv::compare / cv::integral: those may allocate scratch buffers internally, and this
+  // runs in the frame path.
+  const int rows = foreground.rows, cols = foreground.cols;
+  const bool has_robot = !robot.empty();
+  for (int y = 0; y < rows; ++y) {
+    const std::uint8_t* f = foreground.ptr<std::uint8_t>(y);
+    const std::uint8_t* v = invalid.ptr<std::uint8_t>(y);
+    const std::uint8_t* r = has_robot ? robot.ptr<std::uint8_t>(y) : nullptr;
+    std::uint8_t* o = scratch.ptr<std::uint8_t>(y);
+    for (int x = 0; x < cols; ++x) o[x] = (f[x] != 0 || v[x] != 0 || (r != nullptr && r[x] != 0)) ? 1 : 0;
+  }
+  for (const cv::Rect& b : boxes) {
+    const cv::Rect r = b & cv::Rect(0, 0, cols, rows);
+    if (!r.empty()) scratch(r).setTo(1);
+  }
+  // Outside the image circle the camera sees nothing: anything could be there (hence `invalid` above).
+  for (int x = 0; x <= cols; ++x) explained_integral(0, x) = 0;
+  for (int y = 0; y < rows; ++y) {
+    const std::uint8_t* o = scratch.ptr<std::uint8_t>(y);
+    const int* above = explained_integral.ptr<int>(y);
+    int* cur = explained_integral.ptr<int>(y + 1);
+    cur[0] = 0;
+    int row_sum = 0;
+    for (int x = 0; x < cols; ++x) {
+      row_sum += o[x];
+      cur[x + 1] = above[x + 1] + row_sum;
+    }
+  }
+}
+
+std::size_t carve_by_other_view(const PositionInterval& region, const CameraCalibration& other,
+                                const cv::Mat1i& explained_integral, const CarveParams& params,
+                                std::span<PositionInterval> out) {
+  if (out.empty() || explained_integral.rows < 2 || explained_integral.cols < 2 || !(params.step_m > 0.0))
+    return 0;
+  const Eigen::Vector3d d = region.far - region.near;
+  const double len = d.norm();
+  constexpr int kMaxSamples = 256;
+  const int n = std::clamp(static_cast<int>(std::ceil(len / params.step_m)), 1, kMaxSamples);
+  const double step = len / static_cast<double>(n);
+  std::size_t pieces = 0;
+  int open = -1;  // first kept sample of the current piece
+  const auto close = [&](int first, int last) {
+    // Padded by one step on each side: the stretch between a kept and an excluded sample is not tested.
+    const double s0 = std::max(0.0, static_cast<double>(first - 1) * step) / std::max(len, 1e-12);
+    const double s1 = std::min(len, static_cast<double>(last + 1) * step) / std::max(len, 1e-12);
+    PositionInterval r = region;
+    r.near = region.near + std::clamp(s0, 0.0, 1.0) * d;
+    r.far = region.near + std::clamp(s1, 0.0, 1.0) * d;
+    r.nominal = r.near;
+    r.far_clamped = region.far_clamped && s1 >= 1.0;
+    if (pieces < out.size()) {
+      out[pieces++] = r;
+    } else {
+      out[out.size() - 1].far = r.far;  // merge: the last piece runs on to this one's far end
+      out[out.size() - 1].far_clamped = r.far_clamped;
+    }
+  };
+  for (int i = 0; i <= n; ++i) {
+    const Eigen::Vector3d X = region.near + (len > 0.0 ? (static_cast<double>(i) * step / len) : 0.0) * d;
+    // The region's own radius grows along the ray: use the largest (conservative).
+    const bool keep = could_hide(X, region.radius + step, other, explained_integral, params);
+    if (keep && open < 0) open = i;
+    if (!keep && open >= 0) {
+      close(open, i - 1);
+      open = -1;
+    }
+  }
+  if (open >= 0) close(open, n);
+  return pieces;
+}
+
 }  // namespace safetyd::vision

@@ -11,8 +11,12 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cstddef>
 #include <cstdint>
 #include <optional>
+#include <span>
+
+#include <opencv2/core.hpp>
 
 #include "core/expected.hpp"
 #include "vision/camera_rig.hpp"
@@ -118,6 +122,34 @@ enum class SingleCameraErrc : std::uint8_t {
 // region: a prior that contradicts the ray is evidence of a wrong association, never a reason to guess far).
 [[nodiscard]] std::optional<PositionInterval> narrow_by_prior(const PositionInterval& ray_region,
                                                               const PositionInterval& prior, double growth_m);
+
+// Negative evidence from the other camera for a one-camera region. `explained_integral` is the integral image
+// (cv::integral, CV_32S, (rows+1) x (cols+1)) of a 0/1 mask of camera `other`: 1 where a person could be there
+// without that camera reporting nobody: foreground, a track's box, the robot (it hides what is behind it) and
+// pixels outside the valid image circle. A body point at X is excluded only when the whole disc around X's image
+// that a body of `body_radius_m` (plus the region's radius and the pixel bound) covers lies in the valid image
+// and is 0 in the mask: the other camera then sees that place, unobstructed, and saw nobody. Everything else is
+// kept, so the result contains every position the ray region contains and the other view cannot rule out.
+struct CarveParams {
+  double step_m = 0.05;          // sampling step along the region's axis; kept pieces are padded by one step
+  double body_radius_m = 0.22;   // the body around the located point the other camera would have to see
+  double bound_px = 2.0;         // pixel error bound of the other camera
+};
+
+// Builds `explained_integral` for carve_by_other_view from one camera's masks (CV_8UC1, same size; non-zero
+// counts: foreground, the robot's mask, `invalid` = outside the image circle) and its track boxes, using
+// `scratch` (same size) for the mask. robot may be empty. Both outputs must be preallocated: scratch of the
+// masks' size, explained_integral (rows+1) x (cols+1); nothing is allocated.
+void build_view_evidence(const cv::Mat1b& foreground, const cv::Mat1b& robot, const cv::Mat1b& invalid,
+                         std::span<const cv::Rect> boxes, cv::Mat1b& scratch, cv::Mat1i& explained_integral);
+
+// Writes the kept sub-stretches of `region` (same radius and flags, nominal = near end) to `out` in order from
+// near to far and returns how many; more pieces than out.size() are merged into the last one. Returns 0 when
+// nothing is kept (the other view rules the whole stretch out: the caller must treat that as a contradiction,
+// not as an absent person, and keep the uncarved region).
+[[nodiscard]] std::size_t carve_by_other_view(const PositionInterval& region, const CameraCalibration& other,
+                                              const cv::Mat1i& explained_integral, const CarveParams& params,
+                                              std::span<PositionInterval> out);
 
 // Distance from a point to the segment a–b (shared helper for capsule geometry in vision/).
 [[nodiscard]] double point_to_segment(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b);

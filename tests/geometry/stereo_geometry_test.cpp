@@ -286,6 +286,90 @@ TEST(SingleCamera, PriorNarrowsTheRay) {
   EXPECT_FALSE(narrow_by_prior(*ray, prior, 0.2));
 }
 
+// The other camera's view as carve_by_other_view reads it: a 640x480 mask, all valid, with a filled disc of
+// `radius_px` around each given pixel (a detection there).
+struct OtherView {
+  cv::Mat1b fg = cv::Mat1b(480, 640, static_cast<std::uint8_t>(0));
+  cv::Mat1b invalid = cv::Mat1b(480, 640, static_cast<std::uint8_t>(0));
+  cv::Mat1b scratch = cv::Mat1b(480, 640, static_cast<std::uint8_t>(0));
+  cv::Mat1i integral = cv::Mat1i(481, 641, 0);
+  void disc(const Eigen::Vector2d& c, double radius_px) {
+    for (int y = 0; y < fg.rows; ++y)
+      for (int x = 0; x < fg.cols; ++x)
+        if (std::hypot(x - c.x(), y - c.y()) <= radius_px) fg(y, x) = 255;
+  }
+  void build() { build_view_evidence(fg, cv::Mat1b(), invalid, {}, scratch, integral); }
+};
+
+double covered_length(std::span<const PositionInterval> pieces) {
+  double l = 0.0;
+  for (const auto& r : pieces) l += (r.far - r.near).norm();
+  return l;
+}
+
+bool in_any(std::span<const PositionInterval> pieces, const Eigen::Vector3d& p) {
+  for (const auto& r : pieces)
+    if (point_to_segment(p, r.near, r.far) <= r.radius + 1e-9) return true;
+  return false;
+}
+
+TEST(Carve, KeepsTheTruthWhereTheOtherCameraSawSomeoneAndDropsItWhereItSawNobody) {
+  const StereoRig rig = test::test_rig();
+  const WorkspaceLimits lim{0.0, 2.3, 10.0};
+  const PixelNoise noise{0.5, 2.0};
+  // A head top above the cameras, and one below their horizon (incidence past 90 degrees from camera 0).
+  for (const Eigen::Vector3d& p : {Eigen::Vector3d(2.0, 1.5, 1.7), Eigen::Vector3d(3.8, 0.5, 0.42)}) {
+    // Camera 1 sees the second point at about 91 degrees: a 0.22 m body disc around it (about 5 degrees at 4 m)
+    // reaches past its 92.5 degree field of view, so camera 1 cannot rule it out.
+    const bool beyond_view = p.z() < 0.5;
+    const auto px0 = project(rig, 0, p);
+    const auto px1 = project(rig, 1, p);
+    ASSERT_TRUE(px0 && px1) << p.transpose();
+    const auto ray = single_camera_interval(rig.cameras[0], 0, *px0, noise, lim);
+    ASSERT_TRUE(ray);
+    std::array<PositionInterval, 2> pieces;
+    // Camera 1 detected something exactly where the person is: the true point stays in the region.
+    OtherView seen;
+    seen.disc(*px1, 8.0);
+    seen.build();
+    std::size_t n = carve_by_other_view(*ray, rig.cameras[1], seen.integral, CarveParams{}, pieces);
+    ASSERT_GE(n, 1u);
+    EXPECT_TRUE(in_any(std::span<const PositionInterval>(pieces.data(), n), p)) << p.transpose();
+    // Camera 1 sees the whole image, empty: the true point's place is ruled out (a contradiction for the caller);
+    // only the stretch next to camera 0 stays, where a body would be too close to camera 1 to fit its image.
+    OtherView empty;
+    empty.build();
+    n = carve_by_other_view(*ray, rig.cameras[1], empty.integral, CarveParams{}, pieces);
+    const std::span<const PositionInterval> kept(pieces.data(), n);
+    if (beyond_view) {
+      EXPECT_TRUE(in_any(kept, p)) << p.transpose();
+      continue;
+    }
+    EXPECT_FALSE(in_any(kept, p)) << p.transpose();
+    EXPECT_LT(covered_length(kept), 0.5 * (ray->far - ray->near).norm());
+    // Whatever stays is near camera 0: within the range at which a body of 0.22 m (plus the region's radius)
+    // subtends the half-diagonal of camera 1's image, about 1 m here.
+    for (const auto& r : kept) EXPECT_LT((r.far - rig.cameras[0].T_robot_camera.translation()).norm(), 1.5);
+  }
+}
+
+TEST(Carve, KeepsEverythingTheOtherCameraCannotSee) {
+  const StereoRig rig = test::test_rig();
+  const Eigen::Vector3d p(2.0, 1.5, 1.7);
+  const auto px0 = project(rig, 0, p);
+  ASSERT_TRUE(px0);
+  const auto ray = single_camera_interval(rig.cameras[0], 0, *px0, PixelNoise{0.5, 2.0}, WorkspaceLimits{});
+  ASSERT_TRUE(ray);
+  std::array<PositionInterval, 2> pieces;
+  // Camera 1 hidden everywhere (as by the robot, or outside its image circle): nothing can be ruled out.
+  OtherView hidden;
+  hidden.invalid.setTo(255);
+  hidden.build();
+  ASSERT_EQ(carve_by_other_view(*ray, rig.cameras[1], hidden.integral, CarveParams{}, pieces), 1u);
+  EXPECT_LT((pieces[0].near - ray->near).norm(), 1e-9);
+  EXPECT_LT((pieces[0].far - ray->far).norm(), 1e-9);
+}
+
 TEST(StereoGeometry, HotPathDoesNotAllocate) {
   const StereoRig rig = test::test_rig();
   const auto px = pixels_of(rig, Eigen::Vector3d(1.5, 1.0, 1.2));
@@ -302,6 +386,18 @@ TEST(StereoGeometry, HotPathDoesNotAllocate) {
     sum += r->region.radius + s->radius + nb->radius;
   }
   EXPECT_EQ(scope.count(), 0u);
+  // The per-frame one-camera carving, outputs preallocated.
+  OtherView view;
+  view.disc(px[1], 8.0);
+  std::array<PositionInterval, 2> pieces;
+  const test::AllocationScope carve_scope;
+  for (int k = 0; k < 20; ++k) {
+    view.build();
+    const auto s = single_camera_interval(rig.cameras[0], 0, px[0], noise[0], WorkspaceLimits{});
+    ASSERT_TRUE(s);
+    sum += static_cast<double>(carve_by_other_view(*s, rig.cameras[1], view.integral, CarveParams{}, pieces));
+  }
+  EXPECT_EQ(carve_scope.count(), 0u);
   EXPECT_GT(sum, 0.0);
 }
 
