@@ -188,6 +188,54 @@ bool PersonChain::scan_extreme(std::size_t c, const cv::Rect& box, Eigen::Vector
   return true;
 }
 
+// Nominal distance of a body whose axis passes through the stereo point X: every foreground pixel of the
+// candidate's blob (every 2nd row and column) is put on the body by its ray, where it enters a cylinder of the
+// typical body radius around the vertical through X (or, for a ray that passes it, e.g. a limb, where it comes
+// closest to the axis, if within the limb reach); the nearest such point to the robot is the body's nearest
+// point. Catches arms and legs toward the robot that the head top's column misses. No value when the blob has no
+// usable pixel (held tracks: no blob this frame).
+std::optional<double> PersonChain::nearest_body_distance(std::size_t c, std::size_t k, const Eigen::Vector3d& X) const noexcept {
+  const auto& tracks = perception_[c].tracks();
+  const auto& blobs = perception_[c].blobs();
+  const std::size_t ti = candidate_track_[c][k];
+  if (ti >= tracks.size()) return std::nullopt;
+  const vision::Track& tr = tracks[ti];
+  if (tr.support != vision::TrackSupport::kDetected || tr.blob < 0 || static_cast<std::size_t>(tr.blob) >= blobs.size())
+    return std::nullopt;
+  const cv::Mat1b& fg = perception_[c].foreground();
+  const cv::Rect b = blobs[static_cast<std::size_t>(tr.blob)].box & cv::Rect(0, 0, fg.cols, fg.rows);
+  const auto& cam = rig_.cameras[c];
+  const Eigen::Matrix3d R = cam.T_robot_camera.linear();
+  const Eigen::Vector3d o = cam.T_robot_camera.translation();
+  const Eigen::Vector2d axis(X.x(), X.y());
+  const double rb = cfg_.body_nominal_radius_m;
+  constexpr double kLimbReach = 0.8;  // an arm's reach from the body axis: farther pixels are not this body
+  double best = kInf;
+  for (int y = b.y; y < b.y + b.height; y += 2) {
+    const std::uint8_t* row = fg.ptr<std::uint8_t>(y);
+    for (int x = b.x; x < b.x + b.width; x += 2) {
+      if (row[x] != 255) continue;
+      const auto dc = cam.model.unproject(Eigen::Vector2d(static_cast<double>(x), static_cast<double>(y)));
+      if (!dc) continue;
+      const Eigen::Vector3d d = R * *dc;
+      const Eigen::Vector2d dxy = d.head<2>();
+      const double a = dxy.squaredNorm();
+      if (a < 1e-12) continue;
+      const Eigen::Vector2d w = o.head<2>() - axis;
+      const double bq = w.dot(dxy);
+      const double disc = bq * bq - a * (w.squaredNorm() - rb * rb);
+      double t = disc >= 0.0 ? (-bq - std::sqrt(disc)) / a : -bq / a;  // enters the cylinder, or passes closest
+      if (!(t > 0.0)) continue;
+      const Eigen::Vector3d P = o + t * d;
+      if ((P.head<2>() - axis).norm() > kLimbReach || P.z() < cfg_.workspace.z_min_m || P.z() > cfg_.workspace.z_max_m)
+        continue;
+      best = std::min(best, point_robot_distance(P, pose_));
+    }
+  }
+  if (!std::isfinite(best)) return std::nullopt;
+  return best;
+}
+
 PersonChain::TrackMemory* PersonChain::memory_for(std::size_t c, std::uint32_t id, bool create) noexcept {
   TrackMemory* free_slot = nullptr;
   for (auto& m : memory_[c]) {
@@ -558,18 +606,43 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
         stereo_ok = true;
         stereo_point = sp->point;
         column_regions(sp->region, cfg_.body_radius_m);
-        // Nominal: the body axis through the triangulated point, minus a typical body radius.
+        // A pixel carried from an earlier frame (held, merged or coasting track) is the old extreme moved by that
+        // camera's box shift; the two cameras' shifts disagree, so the pair's point is poor (its region, with the
+        // widened pixel bound, stays the bound). The nominal then comes from the track's last stereo point of
+        // measured pixels, and only measured pairs become a prior.
+        const bool held = a.noise.bound_px > cfg_.pixel_noise.bound_px || b.noise.bound_px > cfg_.pixel_noise.bound_px;
+        Eigen::Vector3d nominal_point = sp->point;
+        if (held) {
+          const TrackMemory* m0 = memory_for(0, static_cast<std::uint32_t>(a.id), false);
+          const TrackMemory* m1 = memory_for(1, static_cast<std::uint32_t>(b.id), false);
+          const TrackMemory* pm = nullptr;
+          for (const TrackMemory* mm : {m0, m1})
+            if (mm != nullptr && mm->has_prior && (pm == nullptr || mm->prior_t > pm->prior_t)) pm = mm;
+          if (pm != nullptr) nominal_point = pm->prior.nominal;
+        }
+        // Nominal: the body axis through the point, minus a typical body radius.
         vision::PositionInterval axis = sp->region;
-        axis.near = Eigen::Vector3d(sp->point.x(), sp->point.y(), std::min(cfg_.workspace.z_min_m, sp->point.z()));
-        axis.far = sp->point;
-        axis.nominal = sp->point;
+        axis.near = Eigen::Vector3d(nominal_point.x(), nominal_point.y(),
+                                    std::min(cfg_.workspace.z_min_m, nominal_point.z()));
+        axis.far = nominal_point;
+        axis.nominal = nominal_point;
         axis.radius = cfg_.body_nominal_radius_m;
         if (auto dn = min_distance(axis, pose_)) {
           nominal = *dn;
           have_nominal = true;
         }
-        remember_prior(0, a.id, sp->region, t);
-        remember_prior(1, b.id, sp->region, t);
+        if (!held && cfg_.nominal_from_blob) {
+          const auto n0 = nearest_body_distance(0, m.index0, sp->point);
+          const auto n1 = nearest_body_distance(1, m.index1, sp->point);
+          if (n0 || n1) {
+            nominal.lower_m = std::min(n0.value_or(kInf), n1.value_or(kInf));
+            have_nominal = true;
+          }
+        }
+        if (!held) {
+          remember_prior(0, a.id, sp->region, t);
+          remember_prior(1, b.id, sp->region, t);
+        }
       }
     }
     if (!stereo_ok) {

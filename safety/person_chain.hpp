@@ -15,6 +15,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 
 #include <opencv2/core.hpp>
 
@@ -61,6 +62,9 @@ struct ChainConfig {
   // One-camera regions are cut to the stretch the other camera could not see without detecting someone
   // (vision::carve_by_other_view), when that camera's detection is valid and its image healthy.
   bool carve_single_camera = true;
+  // Stereo nominal from the blob's pixels put on the body around the triangulated axis (nearest_body_distance)
+  // instead of the head top's column minus body_nominal_radius_m. Nominal only; the bound is unchanged.
+  bool nominal_from_blob = true;
 
   [[nodiscard]] bool valid() const noexcept;
 };
@@ -154,6 +158,8 @@ class PersonChain {
 
   void clear_result() noexcept;
   [[nodiscard]] bool scan_extreme(std::size_t c, const cv::Rect& box, Eigen::Vector2d& out) const noexcept;
+  [[nodiscard]] std::optional<double> nearest_body_distance(std::size_t c, std::size_t k,
+                                                            const Eigen::Vector3d& X) const noexcept;
   [[nodiscard]] TrackMemory* memory_for(std::size_t c, std::uint32_t id, bool create) noexcept;
   void build_candidates(std::size_t c) noexcept;
   void column_regions(const vision::PositionInterval& r, double body_radius) noexcept;
