@@ -92,6 +92,9 @@ Expected<PersonChain, ChainErrc> PersonChain::create(const vision::StereoRig& ri
     const auto& model = rig.cameras[c].model;
     chain.masks_[c] = cv::Mat1b(model.height(), model.width(), static_cast<std::uint8_t>(0));
     chain.mask_scratch_[c] = cv::Mat1b(model.height(), model.width(), static_cast<std::uint8_t>(0));
+    chain.explained_[c] = cv::Mat1b(model.height(), model.width(), static_cast<std::uint8_t>(0));
+    chain.explained_integral_[c] = cv::Mat1i(model.height() + 1, model.width() + 1, 0);
+    cv::compare(chain.perception_[c].valid_mask(), 0, chain.invalid_[c], cv::CMP_EQ);
   }
   // The robot must not contain a camera: check at the zero pose (the column stands between the cameras).
   auto zero = chain.robot_.pose(std::array<double, kArmJoints>{});
@@ -195,6 +198,54 @@ bool PersonChain::scan_extreme(std::size_t c, const cv::Rect& box, Eigen::Vector
   if (n == 0) return false;
   out = Eigen::Vector2d(sx / n, sy / n);
   return true;
+}
+
+// Nominal distance of a body whose axis passes through the stereo point X: every foreground pixel of the
+// candidate's blob (every 2nd row and column) is put on the body by its ray, where it enters a cylinder of the
+// typical body radius around the vertical through X (or, for a ray that passes it, e.g. a limb, where it comes
+// closest to the axis, if within the limb reach); the nearest such point to the robot is the body's nearest
+// point. Catches arms and legs toward the robot that the head top's column misses. No value when the blob has no
+// usable pixel (held tracks: no blob this frame).
+std::optional<double> PersonChain::nearest_body_distance(std::size_t c, std::size_t k, const Eigen::Vector3d& X) const noexcept {
+  const auto& tracks = perception_[c].tracks();
+  const auto& blobs = perception_[c].blobs();
+  const std::size_t ti = candidate_track_[c][k];
+  if (ti >= tracks.size()) return std::nullopt;
+  const vision::Track& tr = tracks[ti];
+  if (tr.support != vision::TrackSupport::kDetected || tr.blob < 0 || static_cast<std::size_t>(tr.blob) >= blobs.size())
+    return std::nullopt;
+  const cv::Mat1b& fg = perception_[c].foreground();
+  const cv::Rect b = blobs[static_cast<std::size_t>(tr.blob)].box & cv::Rect(0, 0, fg.cols, fg.rows);
+  const auto& cam = rig_.cameras[c];
+  const Eigen::Matrix3d R = cam.T_robot_camera.linear();
+  const Eigen::Vector3d o = cam.T_robot_camera.translation();
+  const Eigen::Vector2d axis(X.x(), X.y());
+  const double rb = cfg_.body_nominal_radius_m;
+  constexpr double kLimbReach = 0.8;  // an arm's reach from the body axis: farther pixels are not this body
+  double best = kInf;
+  for (int y = b.y; y < b.y + b.height; y += 2) {
+    const std::uint8_t* row = fg.ptr<std::uint8_t>(y);
+    for (int x = b.x; x < b.x + b.width; x += 2) {
+      if (row[x] != 255) continue;
+      const auto dc = cam.model.unproject(Eigen::Vector2d(static_cast<double>(x), static_cast<double>(y)));
+      if (!dc) continue;
+      const Eigen::Vector3d d = R * *dc;
+      const Eigen::Vector2d dxy = d.head<2>();
+      const double a = dxy.squaredNorm();
+      if (a < 1e-12) continue;
+      const Eigen::Vector2d w = o.head<2>() - axis;
+      const double bq = w.dot(dxy);
+      const double disc = bq * bq - a * (w.squaredNorm() - rb * rb);
+      double t = disc >= 0.0 ? (-bq - std::sqrt(disc)) / a : -bq / a;  // enters the cylinder, or passes closest
+      if (!(t > 0.0)) continue;
+      const Eigen::Vector3d P = o + t * d;
+      if ((P.head<2>() - axis).norm() > kLimbReach || P.z() < cfg_.workspace.z_min_m || P.z() > cfg_.workspace.z_max_m)
+        continue;
+      best = std::min(best, point_robot_distance(P, pose_));
+    }
+  }
+  if (!std::isfinite(best)) return std::nullopt;
+  return best;
 }
 
 PersonChain::TrackMemory* PersonChain::memory_for(std::size_t c, std::uint32_t id, bool create) noexcept {
@@ -313,7 +364,10 @@ void PersonChain::column_regions(const vision::PositionInterval& r, double body_
     col.far = Eigen::Vector3d(m.x(), m.y(), top);
     col.nominal = col.far;
     col.radius = r.radius + half + body_radius;
-    if (!regions_.push_back(col)) return;
+    if (!regions_.push_back(col)) {
+      overflow_ = true;  // a dropped column would leave part of the body out of the bound: fail closed
+      return;
+    }
   }
 }
 
@@ -338,6 +392,20 @@ void PersonChain::add_region_bounds(Box3& box, bool& first) const noexcept {
   }
 }
 
+void PersonChain::build_explained(std::size_t c) noexcept {
+  if (explained_ready_[c]) return;
+  // Every track's box, held and unconfirmed ones too: a person the tracker holds may not be foreground any more.
+  FixedVector<cv::Rect, vision::Tracker::kMaxTracks> boxes;
+  const auto& tracks = perception_[c].tracks();
+  for (std::size_t i = 0; i < tracks.size(); ++i)
+    if (!boxes.push_back(tracks[i].box)) break;
+  const cv::Mat1b no_robot;
+  vision::build_view_evidence(perception_[c].foreground(), cfg_.use_robot_mask ? masks_[c] : no_robot, invalid_[c],
+                              std::span<const cv::Rect>(boxes.begin(), boxes.size()), explained_[c],
+                              explained_integral_[c]);
+  explained_ready_[c] = true;
+}
+
 // One-camera region of candidate `k` of camera `c`, narrowed by the track's last stereo region if it has one.
 bool PersonChain::single_regions(std::size_t c, std::size_t k, MonoTime t, bool& far_clamped) noexcept {
   const vision::MatchCandidate& cand = candidates_[c][k];
@@ -351,12 +419,56 @@ bool PersonChain::single_regions(std::size_t c, std::size_t k, MonoTime t, bool&
   if (!ray) return false;
   vision::PositionInterval region = *ray;
   const TrackMemory* mem = memory_for(c, static_cast<std::uint32_t>(cand.id), false);
+  have_single_nominal_ = false;
   if (mem != nullptr && mem->has_prior) {
     const double dt = std::max(0.0, static_cast<double>((t - mem->prior_t).count()) * 1e-9);
     if (auto nr = vision::narrow_by_prior(region, mem->prior, cfg_.max_person_speed_mps * dt)) region = *nr;
   }
   far_clamped = far_clamped || region.far_clamped;
-  column_regions(region, cfg_.body_radius_m);
+  // Negative evidence: the other camera, detecting validly, saw nobody where it could see. What it could not see
+  // (hidden by the robot, outside its view, or where it does see something) stays in the region.
+  const std::size_t o = 1 - c;
+  std::array<vision::PositionInterval, 2> pieces;
+  std::size_t n = 0;
+  if (cfg_.carve_single_camera && view_usable_[o]) {
+    build_explained(o);
+    vision::CarveParams cp;
+    cp.body_radius_m = cfg_.body_radius_m;
+    cp.bound_px = cfg_.pixel_noise.bound_px;
+    n = vision::carve_by_other_view(region, rig_.cameras[o], explained_integral_[o], cp, pieces);
+  }
+  if (n == 0) {
+    // Not carved, or the other view rules out the whole stretch (a contradiction: keep all of it).
+    pieces[0] = region;
+    n = 1;
+  }
+  for (std::size_t i = 0; i < n; ++i) column_regions(pieces[i], cfg_.body_radius_m);
+  if (mem != nullptr && mem->has_prior) {
+    // Best single estimate: the kept ray point nearest the last stereo point.
+    Eigen::Vector3d best = pieces[0].near;
+    double best_d = kInf;
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3d ab = pieces[i].far - pieces[i].near;
+      const double l2 = ab.squaredNorm();
+      const double s = l2 > 0.0 ? std::clamp((mem->prior.nominal - pieces[i].near).dot(ab) / l2, 0.0, 1.0) : 0.0;
+      const Eigen::Vector3d p = pieces[i].near + s * ab;
+      const double dd = (p - mem->prior.nominal).norm();
+      if (dd < best_d) {
+        best_d = dd;
+        best = p;
+      }
+    }
+    vision::PositionInterval axis = region;
+    axis.source = vision::PositionSource::kStereo;  // a point estimate: min_distance keeps its nominal
+    axis.near = Eigen::Vector3d(best.x(), best.y(), std::min(cfg_.workspace.z_min_m, best.z()));
+    axis.far = best;
+    axis.nominal = best;
+    axis.radius = cfg_.body_nominal_radius_m;
+    if (auto dn = min_distance(axis, pose_)) {
+      single_nominal_ = *dn;
+      have_single_nominal_ = true;
+    }
+  }
   return true;
 }
 
@@ -370,14 +482,23 @@ void PersonChain::remember_prior(std::size_t c, int id, const vision::PositionIn
 
 bool PersonChain::emit_person(const std::array<std::int32_t, 2>& track, const std::array<int, 2>& px_index,
                               std::uint8_t cameras, bool ambiguous,
-                              const DistanceInterval* nominal_override) noexcept {
+                              const DistanceInterval* nominal_override, const Eigen::Vector3d* point) noexcept {
   PersonEstimate est;
   est.track = track;
   est.ambiguous = ambiguous;
   est.input.track_id = track[0] >= 0 ? track[0] : 1000 + track[1];
   est.input.cameras = cameras;
   for (std::size_t c = 0; c < 2; ++c)
-    if (px_index[c] >= 0) est.px[c] = candidates_[c][static_cast<std::size_t>(px_index[c])].px;
+    if (px_index[c] >= 0) {
+      const vision::MatchCandidate& cand = candidates_[c][static_cast<std::size_t>(px_index[c])];
+      est.px[c] = cand.px;
+      // build_candidates widens the bound only for pixels it did not measure in this frame.
+      est.held[c] = cand.noise.bound_px > cfg_.pixel_noise.bound_px;
+    }
+  if (point != nullptr) {
+    est.triangulated = true;
+    est.point = *point;
+  }
   auto d = min_distance(std::span<const vision::PositionInterval>(regions_.begin(), regions_.size()), pose_);
   if (!d) {
     // No usable region: the person is somewhere, position unknown: counts as touching the robot.
@@ -466,6 +587,8 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
       result_.rebuild_duration = std::max(result_.rebuild_duration, times[c] - rebuild_since_[c]);
     }
     build_candidates(c);
+    explained_ready_[c] = false;
+    view_usable_[c] = step->detection_valid && result_.health_ok[c] && !rebuild_active_[c];
   }
   prev_pose_ = pose_;
   have_prev_pose_ = true;
@@ -488,23 +611,50 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
     bool stereo_ok = false;
     DistanceInterval nominal{};
     bool have_nominal = false;
+    Eigen::Vector3d stereo_point(0, 0, 0);
     if (!m.parallel) {
       auto sp = vision::triangulate(rig_, {a.px, b.px}, {a.noise, b.noise}, cfg_.match.triangulation);
       if (sp && finite(sp->point)) {
         stereo_ok = true;
+        stereo_point = sp->point;
         column_regions(sp->region, cfg_.body_radius_m);
-        // Nominal: the body axis through the triangulated point, minus a typical body radius.
+        // A pixel carried from an earlier frame (held, merged or coasting track) is the old extreme moved by that
+        // camera's box shift; the two cameras' shifts disagree, so the pair's point is poor (its region, with the
+        // widened pixel bound, stays the bound). The nominal then comes from the track's last stereo point of
+        // measured pixels, and only measured pairs become a prior.
+        const bool held = a.noise.bound_px > cfg_.pixel_noise.bound_px || b.noise.bound_px > cfg_.pixel_noise.bound_px;
+        Eigen::Vector3d nominal_point = sp->point;
+        if (held) {
+          const TrackMemory* m0 = memory_for(0, static_cast<std::uint32_t>(a.id), false);
+          const TrackMemory* m1 = memory_for(1, static_cast<std::uint32_t>(b.id), false);
+          const TrackMemory* pm = nullptr;
+          for (const TrackMemory* mm : {m0, m1})
+            if (mm != nullptr && mm->has_prior && (pm == nullptr || mm->prior_t > pm->prior_t)) pm = mm;
+          if (pm != nullptr) nominal_point = pm->prior.nominal;
+        }
+        // Nominal: the body axis through the point, minus a typical body radius.
         vision::PositionInterval axis = sp->region;
-        axis.near = Eigen::Vector3d(sp->point.x(), sp->point.y(), std::min(cfg_.workspace.z_min_m, sp->point.z()));
-        axis.far = sp->point;
-        axis.nominal = sp->point;
+        axis.near = Eigen::Vector3d(nominal_point.x(), nominal_point.y(),
+                                    std::min(cfg_.workspace.z_min_m, nominal_point.z()));
+        axis.far = nominal_point;
+        axis.nominal = nominal_point;
         axis.radius = cfg_.body_nominal_radius_m;
         if (auto dn = min_distance(axis, pose_)) {
           nominal = *dn;
           have_nominal = true;
         }
-        remember_prior(0, a.id, sp->region, t);
-        remember_prior(1, b.id, sp->region, t);
+        if (!held && cfg_.nominal_from_blob) {
+          const auto n0 = nearest_body_distance(0, m.index0, sp->point);
+          const auto n1 = nearest_body_distance(1, m.index1, sp->point);
+          if (n0 || n1) {
+            nominal.lower_m = std::min(n0.value_or(kInf), n1.value_or(kInf));
+            have_nominal = true;
+          }
+        }
+        if (!held) {
+          remember_prior(0, a.id, sp->region, t);
+          remember_prior(1, b.id, sp->region, t);
+        }
       }
     }
     if (!stereo_ok) {
@@ -514,7 +664,9 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
       const bool ok1 = single_regions(1, m.index1, t, clamped);
       if (!ok0 && !ok1) regions_.clear();
     }
-    if (!emit_person({a.id, b.id}, {m.index0, m.index1}, 2, m.ambiguous, have_nominal ? &nominal : nullptr)) break;
+    if (!emit_person({a.id, b.id}, {m.index0, m.index1}, 2, m.ambiguous, have_nominal ? &nominal : nullptr,
+                     stereo_ok ? &stereo_point : nullptr))
+      break;
     if (stereo_ok) ++result_.stereo_matched;
     else ++result_.single_camera;
   }
@@ -530,7 +682,7 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
                                                        : std::array<std::int32_t, 2>{-1, id};
       const std::array<int, 2> pxi = c == 0 ? std::array<int, 2>{static_cast<int>(k), -1}
                                             : std::array<int, 2>{-1, static_cast<int>(k)};
-      if (!emit_person(track, pxi, 1, false, nullptr)) break;
+      if (!emit_person(track, pxi, 1, false, have_single_nominal_ ? &single_nominal_ : nullptr, nullptr)) break;
       ++result_.single_camera;
     }
   }

@@ -15,6 +15,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 
 #include <opencv2/core.hpp>
 
@@ -58,6 +59,12 @@ struct ChainConfig {
   double min_top_height_m = 0.8;
   // Held, merged or coasting tracks (no blob this frame): the pixel bound is multiplied by this.
   double coast_bound_factor = 2.0;
+  // One-camera regions are cut to the stretch the other camera could not see without detecting someone
+  // (vision::carve_by_other_view), when that camera's detection is valid and its image healthy.
+  bool carve_single_camera = true;
+  // Stereo nominal from the blob's pixels put on the body around the triangulated axis (nearest_body_distance)
+  // instead of the head top's column minus body_nominal_radius_m. Nominal only; the bound is unchanged.
+  bool nominal_from_blob = true;
 
   [[nodiscard]] bool valid() const noexcept;
 };
@@ -80,6 +87,9 @@ struct PersonEstimate {
   std::array<std::int32_t, 2> track{-1, -1};  // track id in each camera, -1 when not seen there
   bool ambiguous = false;                     // stereo match chosen by the nearer-wins rule
   std::array<Eigen::Vector2d, 2> px{Eigen::Vector2d(0, 0), Eigen::Vector2d(0, 0)};  // representative pixels
+  std::array<bool, 2> held{false, false};  // px carried from an earlier frame (held, merged or coasting track)
+  bool triangulated = false;               // a stereo point was found (point is valid)
+  Eigen::Vector3d point{0, 0, 0};          // the triangulated body point, robot frame
 };
 
 struct ChainResult {
@@ -149,18 +159,24 @@ class PersonChain {
     vision::PositionInterval prior;
     MonoTime prior_t{};
   };
-  static constexpr std::size_t kMaxRegions = 48;
+  static constexpr std::size_t kMaxRegions = 72;  // two one-camera regions of 2 carved pieces x 16 columns
 
   void clear_result() noexcept;
   [[nodiscard]] bool scan_extreme(std::size_t c, const cv::Rect& box, Eigen::Vector2d& out) const noexcept;
+  [[nodiscard]] std::optional<double> nearest_body_distance(std::size_t c, std::size_t k,
+                                                            const Eigen::Vector3d& X) const noexcept;
   [[nodiscard]] TrackMemory* memory_for(std::size_t c, std::uint32_t id, bool create) noexcept;
   void build_candidates(std::size_t c) noexcept;
   void column_regions(const vision::PositionInterval& r, double body_radius) noexcept;
   void add_region_bounds(Box3& box, bool& first) const noexcept;
   [[nodiscard]] bool single_regions(std::size_t c, std::size_t k, MonoTime t, bool& far_clamped) noexcept;
+  // Set by single_regions when the track has a stereo prior: the best single estimate (the ray point nearest the
+  // prior's point). A nominal only; the bound is the region.
+  bool have_single_nominal_ = false;
+  DistanceInterval single_nominal_{};
   void remember_prior(std::size_t c, int id, const vision::PositionInterval& region, MonoTime t) noexcept;
   bool emit_person(const std::array<std::int32_t, 2>& track, const std::array<int, 2>& px_index, std::uint8_t cameras, bool ambiguous,
-                   const DistanceInterval* nominal_override) noexcept;
+                   const DistanceInterval* nominal_override, const Eigen::Vector3d* point) noexcept;
 
   std::array<std::array<TrackMemory, vision::Tracker::kMaxTracks>, 2> memory_{};
   std::array<FixedVector<vision::MatchCandidate, vision::kMaxStereoCandidates>, 2> candidates_{};
@@ -170,6 +186,14 @@ class PersonChain {
   bool overflow_ = false;
   bool unlocated_ = false;
   std::array<cv::Mat1b, 2> mask_scratch_;  // the previous pose's mask (the arm's sweep between two frames)
+  // Per camera, built on first use in a pair: where a person could be without that camera reporting nobody
+  // (foreground, track boxes, the robot, outside the image circle), and its integral image (one-camera carving).
+  void build_explained(std::size_t c) noexcept;
+  std::array<cv::Mat1b, 2> explained_;
+  std::array<cv::Mat1b, 2> invalid_;  // outside the image circle (once, at create)
+  std::array<cv::Mat1i, 2> explained_integral_;
+  std::array<bool, 2> explained_ready_{false, false};
+  std::array<bool, 2> view_usable_{false, false};  // detection valid, healthy, not rebuilding: negative evidence
   RobotPose prev_pose_{};
   bool have_prev_pose_ = false;
   std::array<bool, 2> have_time_{false, false};
