@@ -471,6 +471,9 @@ void read_daemon(Section& s, DaemonSection& d, const CamerasConfig& cams, const 
   d.status_period = s.millis("status_period_ms", 1000.0, {100.0, 60000.0});
   d.output_folder = resolve(base_dir, s.str("output_folder", ""));
   d.run_seconds = s.num("run_seconds", "s", 0.0, {0.0, 86400.0});
+  d.decision_log_folder = resolve(base_dir, s.str("decision_log_folder", ""));
+  d.decision_log_file_mb = s.int32("decision_log_file_mb", "MiB", 64, {1, 4096});
+  d.decision_log_files = s.int32("decision_log_files", "files", 8, {1, 10000});
   // sockaddr_un::sun_path holds 108 bytes including the terminator.
   if (d.socket_path.empty() || d.socket_path.size() > 107) {
     s.fail("socket_path", "the control socket path must have 1 to 107 characters");

@@ -170,6 +170,9 @@ struct DaemonSection {
   Duration status_period{};  // the one-line status print (and STATUS=)
   std::string output_folder;  // demo artefacts (annotated video, distance plot); empty: none
   double run_seconds = 0.0;   // 0: run until SIGTERM; > 0: stop after this long (demo, tests)
+  std::string decision_log_folder;  // replayable decision log (daemon/decision_log_writer.hpp); empty: none
+  int decision_log_file_mb = 64;    // one file's size limit before the next file starts
+  int decision_log_files = 8;       // the newest this many files are kept
 };
 
 struct DaemonConfig {

@@ -16,6 +16,7 @@
 #include "drivers/can/receivers.hpp"
 #include "drivers/gpio/gpiod_lines.hpp"
 #include "config/calibration_io.hpp"
+#include "daemon/decision_log_writer.hpp"
 #include "daemon/demo_recorder.hpp"
 #include "daemon/safety_wiring.hpp"
 #include "safety/monitor.hpp"
@@ -127,6 +128,7 @@ class SafetyPipeline final : public Pipeline {
     Duration processing_deadline{};
     std::string description;
     std::unique_ptr<DemoRecorder> recorder;  // daemon.output_folder: demo artefacts (last: stopped first)
+    std::unique_ptr<DecisionLogWriter> decisions;  // daemon.decision_log_folder: every step, replayable
   };
 
   SafetyPipeline(Parts parts, const MonotonicClock& clock) : p_(std::move(parts)), clock_(clock) {
@@ -215,6 +217,7 @@ class SafetyPipeline final : public Pipeline {
     in_.config_checksum = checksum32(config::fnv1a64(p_.config->canonical));
     in_.calibration_checksum = rig_checksum(p_.chain->rig());
     const auto out = p_.monitor->step(state_, in_, now);
+    if (p_.decisions) p_.decisions->offer(safety::StepKind::kFrame, state_, in_, now, out);
     state_ = out.state;
     last_ = out.decision;
     beats.beat(Stage::kDecision);
@@ -256,6 +259,7 @@ class SafetyPipeline final : public Pipeline {
     in_.reset.id += 1;
     in_.reset.source = safety::ResetSource::kSoftware;
     const auto out = p_.monitor->step(state_, in_, now);
+    if (p_.decisions) p_.decisions->offer(safety::StepKind::kReset, state_, in_, now, out);
     state_ = out.state;
     last_ = out.decision;
     if (!out.reset.handled) return ResetOutcome{false, "reset not handled"};
@@ -426,6 +430,19 @@ Expected<std::unique_ptr<Pipeline>, std::string> make_pipeline(const config::Dae
   auto monitor = safety::Monitor::create(to_monitor_config(cfg, parts.calibration_checksum));
   if (!monitor) return unexpected("safety monitor: " + monitor.error().message);
   parts.monitor = std::make_unique<safety::Monitor>(std::move(*monitor));
+  if (!cfg.daemon.decision_log_folder.empty()) {
+    safety::DecisionLogHeader h;
+    h.config_checksum = cfg.checksum;
+    h.calibration_checksum = parts.calibration_checksum;
+    h.monitor = parts.monitor->config();
+    DecisionLogOptions o;
+    o.folder = cfg.daemon.decision_log_folder;
+    o.file_bytes = static_cast<std::uint64_t>(cfg.daemon.decision_log_file_mb) << 20;
+    o.keep_files = static_cast<std::uint32_t>(cfg.daemon.decision_log_files);
+    auto w = DecisionLogWriter::open(o, h);
+    if (!w) return unexpected(w.error());
+    parts.decisions = std::move(*w);
+  }
 
   std::string arm_desc;
   if (arm_link != nullptr) {
@@ -446,6 +463,7 @@ Expected<std::unique_ptr<Pipeline>, std::string> make_pipeline(const config::Dae
     parts.recorder = std::move(*rec);
     artefacts = "; annotated video and distance plot to " + cfg.daemon.output_folder;
   }
+  if (parts.decisions) artefacts += "; decision log to " + cfg.daemon.decision_log_folder;
   parts.description = desc + "; " + rig_desc + "; perception x2, stereo, distance, safety monitor; " + arm_desc + artefacts;
   return std::unique_ptr<Pipeline>(std::make_unique<SafetyPipeline>(std::move(parts), clock));
 }

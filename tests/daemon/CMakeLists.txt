@@ -20,3 +20,4 @@ set_tests_properties(daemon.unit_security_score daemon.unit_verify PROPERTIES LA
 
 add_test(NAME daemon.deb_contents COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_deb.sh ${CMAKE_BINARY_DIR} ${SAFETYD_ROOT})
 set_tests_properties(daemon.deb_contents PROPERTIES LABELS integration RUN_SERIAL TRUE)
+safetyd_add_gtest(decision_log_replay_test integration SOURCES decision_log_replay_test.cpp LIBS safetyd_daemon safetyd_config)

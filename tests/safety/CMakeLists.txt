@@ -8,3 +8,4 @@ safetyd_add_gtest(safety_alloc_test unit SOURCES alloc_test.cpp LIBS safetyd_saf
 # Timing printout for docs/safety.md (not a test; run it from a release build).
 add_executable(safety_timing timing_main.cpp)
 target_link_libraries(safety_timing PRIVATE safetyd_safety safetyd_warnings)
+safetyd_add_gtest(safety_decision_log_test unit SOURCES decision_log_test.cpp LIBS safetyd_safety)

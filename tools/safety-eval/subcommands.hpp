@@ -12,5 +12,9 @@ void register_detect(CLI::App& app, int& exit_code);
 void register_distance(CLI::App& app, int& exit_code);
 // safety: simulator -> person chain -> safety monitor on a fake clock (issue 5).
 void register_safety(CLI::App& app, int& exit_code);
+// replay: re-run the monitor over a daemon decision log and report every difference (issue 9).
+void register_replay(CLI::App& app, int& exit_code);
+// soak: hours of chained simulated scenarios with seeded camera faults and operator resets (issue 9).
+void register_soak(CLI::App& app, int& exit_code);
 
 }  // namespace safetyd::eval
