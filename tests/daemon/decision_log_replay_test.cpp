@@ -50,6 +50,7 @@ TEST(DecisionLogReplay, ASimulatedRunThroughTheRealChainReplaysWithoutDifference
   text = std::regex_replace(text, std::regex("width = 640"), "width = 320");
   text = std::regex_replace(text, std::regex("height = 480"), "height = 240");
   text = std::regex_replace(text, std::regex("realtime = true"), "realtime = false");
+  text = std::regex_replace(text, std::regex("\\[perception\\]"), "[perception]\nmax_blob_px = 40000");
   text = std::regex_replace(text, std::regex("output_folder = \"[^\"]*\""), "decision_log_folder = \"log\"");
   auto cfg = config::parse_daemon_config(text, "demo.toml", dir.string());
   ASSERT_TRUE(cfg.has_value()) << cfg.error().to_string();

@@ -47,8 +47,8 @@ int run_replay(const ReplayOptions& o) {
     JsonWriter j;
     j.field("recording", o.recording).field("records", rep.records).field("steps", rep.steps);
     j.field("gaps", rep.gaps).field("dropped", rep.dropped);
-    j.field("config_checksum", log->header.config_checksum).field("calibration_checksum",
-                                                                   log->header.calibration_checksum);
+    j.field("config_checksum", log->header.config_checksum);
+    j.field("calibration_checksum", static_cast<std::uint64_t>(log->header.calibration_checksum));
     j.field("differences_count", rep.differences.size());
     j.begin_array("differences");
     for (const auto& d : rep.differences) {
