@@ -6,7 +6,9 @@
 #include <sys/timerfd.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
+#include <cmath>
 #include <cinttypes>
 #include <cstring>
 
@@ -136,7 +138,9 @@ void Runtime::output_main() {
   if (!opt_.cpus.empty()) {
     if (auto r = set_cpu_affinity(opt_.cpus); !r) rt_failed_.store(2);
   }
+  const MonoTime timer_start = clock_.now();  // the timer's first expiry is one cycle after this
   const int tfd = make_timer(opt_.output_cycle, false);
+  std::uint64_t expired = 0;
   if (tfd < 0) rt_failed_.store(2);
   safety::Decision newest;
   bool have = false;
@@ -150,6 +154,14 @@ void Runtime::output_main() {
       break;
     }
     if (expirations > 1) overruns_.fetch_add(expirations - 1, std::memory_order_relaxed);
+    expired += expirations;
+    {
+      const auto late = (clock_.now() - (timer_start + opt_.output_cycle * static_cast<std::int64_t>(expired))).count();
+      const auto bin = static_cast<std::size_t>(std::clamp<std::int64_t>(late / kLatenessBinNs, 0,
+                                                                         static_cast<std::int64_t>(kLatenessBins - 1)));
+      lateness_[bin].fetch_add(1, std::memory_order_relaxed);
+      if (late > lateness_max_ns_.load(std::memory_order_relaxed)) lateness_max_ns_.store(late, std::memory_order_relaxed);
+    }
     if (decisions_.drain_newest(newest) > 0) have = true;
     if (clear_output_fault_.exchange(false, std::memory_order_acq_rel)) {
       stage_.clear_output_fault();
@@ -226,7 +238,27 @@ std::string Runtime::status_text() const {
                 shared_.camera_healthy[1].load() ? "yes" : "no", shared_.fps[1].load(), shared_.pairs.load(),
                 ready_flag_.load() ? "yes" : "no", static_cast<double>((clock_.now() - started_).count()) * 1e-9,
                 hex64(opt_.config_checksum).c_str(), events_dropped(), overruns_.load());
-  return std::string(buf) + "pipeline " + wiring_ + "\n" + events_text(3);
+  return std::string(buf) + lateness_text() + "pipeline " + wiring_ + "\n" + events_text(3);
+}
+
+std::string Runtime::lateness_text() const {
+  std::uint64_t total = 0;
+  for (const auto& b : lateness_) total += b.load(std::memory_order_relaxed);
+  // The upper edge of the bin where the cumulative count reaches q of all cycles.
+  auto quantile_us = [&](double q) {
+    const auto want = static_cast<std::uint64_t>(std::ceil(q * static_cast<double>(total)));
+    std::uint64_t run = 0;
+    for (std::size_t i = 0; i < lateness_.size(); ++i) {
+      run += lateness_[i].load(std::memory_order_relaxed);
+      if (run >= want && run > 0) return static_cast<double>((static_cast<std::int64_t>(i) + 1) * kLatenessBinNs) * 1e-3;
+    }
+    return 0.0;
+  };
+  char buf[192];
+  std::snprintf(buf, sizeof buf, "output_lateness_us cycles=%" PRIu64 " p50<=%.0f p99<=%.0f p999<=%.0f max=%.0f\n",
+                total, quantile_us(0.5), quantile_us(0.99), quantile_us(0.999),
+                static_cast<double>(lateness_max_ns_.load(std::memory_order_relaxed)) * 1e-3);
+  return buf;
 }
 
 std::string Runtime::events_text(int count) const {

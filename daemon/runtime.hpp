@@ -87,6 +87,7 @@ class Runtime {
   void status_line(MonoTime now);
   [[nodiscard]] std::string status_text() const;
   [[nodiscard]] std::string events_text(int count) const;
+  [[nodiscard]] std::string lateness_text() const;
 
   Pipeline& pipeline_;
   std::array<drivers::StopOutput*, kMaxOutputs> outputs_;
@@ -107,6 +108,12 @@ class Runtime {
   std::atomic<bool> clear_output_fault_{false};
   std::atomic<int> rt_failed_{0};      // 1: pipeline thread, 2: output thread could not get its RT settings
   std::atomic<std::uint64_t> overruns_{0};
+  // Output cycle lateness: wake-up time minus the timer's scheduled expiry, 50 us bins (the last one collects
+  // everything from 100 ms), written by the output thread, read by status_text (docs/reliability.md, soak).
+  static constexpr std::size_t kLatenessBins = 2001;
+  static constexpr std::int64_t kLatenessBinNs = 50'000;
+  std::array<std::atomic<std::uint64_t>, kLatenessBins> lateness_{};
+  std::atomic<std::int64_t> lateness_max_ns_{0};
   std::atomic<std::uint64_t> step_events_dropped_{0};  // beyond a step's event capacity
 
   SpscRing<safety::Decision, 64> decisions_;      // pipeline -> output

@@ -76,3 +76,6 @@ endforeach()
 safetyd_add_fuzz(fuzz_camera_frame SOURCES fuzz_camera_frame.cpp LIBS safetyd_drivers)
 # 2^24 pixels (48 MB BGR): a forged header is refused by the decoder, not by libFuzzer's malloc limit.
 set_property(TEST fuzz.fuzz_camera_frame APPEND PROPERTY ENVIRONMENT OPENCV_IO_MAX_IMAGE_PIXELS=16777216)
+
+# The decision log reader (safety-eval replay's input).
+safetyd_add_fuzz(fuzz_decision_log SOURCES fuzz_decision_log.cpp LIBS safetyd_safety)

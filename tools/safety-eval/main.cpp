@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
   safetyd::eval::register_distance(app, exit_code);
   safetyd::eval::register_safety(app, exit_code);
   safetyd::eval::register_replay(app, exit_code);
+  safetyd::eval::register_soak(app, exit_code);
   CLI11_PARSE(app, argc, argv);
   return exit_code;
 }

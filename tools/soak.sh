@@ -1,0 +1,151 @@
+#!/usr/bin/env bash
+# Soak: the real daemon (safetyd, simulator source unpaced) over a long generated scenario, with seeded person
+# visits and seeded camera faults, driven by an operator who resets with `safetyctl reset` whenever the arm is held
+# in FAULT or by the restart interlock. Afterwards `safety-eval soak` scores the daemon's decision log against the
+# simulator's truth (replay differences, missed stops, unexplained faults), and this script checks RSS and the
+# output cycle's lateness (safetyd's status: output_lateness_us) against the CAN SCT tolerance.
+#
+#   tools/soak.sh [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR]
+#
+# Defaults: 3600 s of simulated time, seed 1, 320x240 (the rig's focal length scaled with it), build/rel.
+# Exit 0 when every property holds; the figures are printed as "soak: key value" lines.
+set -euo pipefail
+seconds=3600
+seed=1
+size=320x240
+build=build/rel
+work=""
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --seconds) seconds=$2; shift 2 ;;
+    --seed) seed=$2; shift 2 ;;
+    --size) size=$2; shift 2 ;;
+    --build) build=$2; shift 2 ;;
+    --work) work=$2; shift 2 ;;
+    *) echo "usage: $0 [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR]" >&2; exit 2 ;;
+  esac
+done
+root=$(cd "$(dirname "$0")/.." && pwd)
+[[ "$build" = /* ]] || build="$root/$build"
+safetyd="$build/daemon/safetyd/safetyd"
+safetyctl="$build/tools/safetyctl/safetyctl"
+evaltool="$build/tools/safety-eval/safety-eval"
+for b in "$safetyd" "$safetyctl" "$evaltool"; do [[ -x "$b" ]] || { echo "soak: $b not built" >&2; exit 2; }; done
+if [[ -z "$work" ]]; then work=$(mktemp -d /tmp/safetyd-soak.XXXXXX); fi
+mkdir -p "$work"
+rm -rf "$work/log"
+width=${size%x*}
+height=${size#*x}
+
+# The scenario: one visit per 30 s slot (a person walks in from the door or the far side to a random point
+# 0.3-3.5 m from the robot, waits, and leaves), and in every second slot on average a camera fault (cover or
+# freeze, 1-4 s, a random camera) at a random moment. All from the seed.
+python3 - "$work/soak_scene.toml" "$seconds" "$seed" "$width" "$height" <<'PY'
+import math, random, sys
+path, seconds, seed, w, h = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
+rng = random.Random(seed)
+scale = w / 640.0
+out = ["version = 1", 'name = "soak"', f'description = "soak, seed {seed}, {seconds:.0f} s"', f"seed = {seed}",
+       f"duration_s = {seconds:.3f}", "[rig.intrinsics]", f"width = {w}", f"height = {h}",
+       f"fx = {160.0 * scale:.4f}", f"fy = {160.0 * scale:.4f}", f"cx = {(w - 1) / 2:.4f}", f"cy = {(h - 1) / 2:.4f}"]
+slot = 30.0
+pid = 0
+t = 0.0
+faults = []
+while t + slot <= seconds:
+    pid += 1
+    start = t + rng.uniform(0.5, 4.0)
+    door = rng.choice([(-2.5, -3.6), (3.5, 2.0), (-3.0, 2.5)])
+    ang = rng.uniform(0, 2 * math.pi)
+    r = rng.uniform(0.9, 3.8)  # from the base centre: 0.3-3.5 m from the base's edge
+    tx, ty = max(-3.5, min(4.5, r * math.cos(ang))), max(-3.5, min(3.5, r * math.sin(ang)))
+    exit_ = rng.choice([(-2.5, -3.6), (3.5, 2.0), (-3.0, 2.5)])
+    wait = rng.uniform(1.0, 8.0)
+    out += ["[[person]]", f"id = {pid}", f"start_s = {start:.3f}",
+            "  [[person.waypoint]]", f"  x_m = {door[0]}", f"  y_m = {door[1]}",
+            "  [[person.waypoint]]", f"  x_m = {tx:.3f}", f"  y_m = {ty:.3f}", f"  speed_mps = {rng.uniform(0.6, 1.6):.2f}",
+            f"  wait_s = {wait:.2f}",
+            "  [[person.waypoint]]", f"  x_m = {exit_[0]}", f"  y_m = {exit_[1]}", f"  speed_mps = {rng.uniform(0.8, 1.5):.2f}"]
+    if rng.random() < 0.5:
+        fs = t + rng.uniform(5.0, slot - 6.0)
+        faults.append((rng.randint(0, 1), rng.choice(["cover", "freeze"]), fs, fs + rng.uniform(1.0, 4.0)))
+    t += slot
+for cam, kind, s, e in faults:
+    out += ["[[camera_fault]]", f"camera = {cam}", f'kind = "{kind}"', f"start_s = {s:.3f}", f"end_s = {e:.3f}"]
+open(path, "w").write("\n".join(out) + "\n")
+print(f"soak: scenario {path}: {pid} visits, {len(faults)} camera faults")
+PY
+
+# The demo configuration, unpaced, manual restart (the operator resets), the decision log on, decisions to stdout
+# (discarded: the stdout channel is the output the cycle drives).
+group=$(id -gn)
+sock="$work/ctl.sock"
+sed -e "s|^scenario = .*|scenario = \"$work/soak_scene.toml\"|" \
+    -e "s|^width = 640|width = $width|" -e "s|^height = 480|height = $height|" \
+    -e "s|^realtime = true|realtime = false|" \
+    -e "s|^restart = .*|restart = \"manual\"|" \
+    -e "s|^\[perception\]|[perception]\nmax_blob_px = $((width * height / 2))|" \
+    -e "s|^socket_path = .*|socket_path = \"$sock\"|" -e "s|^reset_group = .*|reset_group = \"$group\"|" \
+    -e "s|^recorder_folder = .*|recorder_folder = \"$work/events\"|" \
+    -e "s|^output_folder = .*|decision_log_folder = \"$work/log\"\ndecision_log_file_mb = 256\ndecision_log_files = 1000|" \
+    -e "s|^status_period_ms = .*|status_period_ms = 60000.0|" \
+    "$root/config/demo.toml" > "$work/soak.toml"
+"$safetyd" --check-config "$work/soak.toml" > "$work/check.txt"
+sct_ms=$(sed -n 's/^sct_ms = \([0-9.]*\).*/\1/p' "$work/soak.toml")
+cycle_ms=$(sed -n 's/^output_cycle_ms = \([0-9.]*\).*/\1/p' "$work/soak.toml")
+
+"$safetyd" --config "$work/soak.toml" > /dev/null 2> "$work/safetyd.err" &
+pid=$!
+trap 'kill $pid 2>/dev/null || true' EXIT
+rss_kb() { awk '/^VmRSS:/ {print $2}' "/proc/$pid/status" 2>/dev/null || true; }
+started=$(date +%s)
+rss_start=""; rss_end=""; rss_max=0; resets=0; last_status=""
+warm_s=$(( seconds >= 600 ? 120 : 20 ))   # wall seconds: background models built, every buffer touched once
+while kill -0 "$pid" 2>/dev/null; do
+  sleep 0.3
+  st=$("$safetyctl" --socket "$sock" status 2>/dev/null || true)
+  [[ -n "$st" ]] || continue
+  last_status=$st
+  state=$(sed -n 's/^state \(.*\)/\1/p' <<<"$st")
+  cause=$(sed -n 's/^cause \(.*\)/\1/p' <<<"$st")
+  # The operator: a held arm (fault, restart interlock) gets a reset press; refusals (fault still present, person
+  # in the field) are part of the job.
+  if [[ "$state" == FAULT || "$cause" == *interlock* ]]; then
+    "$safetyctl" --socket "$sock" reset > /dev/null 2>&1 || true
+    resets=$((resets + 1))
+  fi
+  r=$(rss_kb); [[ -n "$r" ]] || continue
+  (( r > rss_max )) && rss_max=$r
+  if [[ -z "$rss_start" && $(( $(date +%s) - started )) -ge $warm_s ]]; then rss_start=$r; fi
+  rss_end=$r
+  if [[ -n "$rss_start" ]]; then lat=$(grep '^output_lateness_us' <<<"$st" || true); fi
+done
+wait "$pid" || true
+trap - EXIT
+wall=$(( $(date +%s) - started ))
+echo "$last_status" > "$work/last_status.txt"
+lat=$(grep '^output_lateness_us' "$work/last_status.txt" || true)
+echo "soak: wall_s $wall simulated_s $seconds size $size seed $seed"
+echo "soak: resets_pressed $resets"
+echo "soak: rss_kb start ${rss_start:-?} end ${rss_end:-?} max $rss_max (start = after ${warm_s} s of wall time)"
+echo "soak: $lat (tolerance: sct $sct_ms ms - output cycle $cycle_ms ms)"
+tail -n 3 "$work/safetyd.err" | sed 's/^/soak: safetyd: /'
+set +e
+"$evaltool" soak --scenario "$work/soak_scene.toml" --log "$work/log" | sed 's/^/soak: /'
+score=${PIPESTATUS[0]}
+set -e
+ok=1
+[[ $score -eq 0 ]] || { echo "soak: FAIL: decision log score (see above)"; ok=0; }
+if [[ -z "$rss_start" || -z "$rss_end" ]]; then
+  echo "soak: FAIL: no RSS samples after warm-up"; ok=0
+elif (( rss_end - rss_start > 8192 )); then
+  # 8 MiB: a leak of 80 bytes per frame over the hour's 108 000 frames exceeds it.
+  echo "soak: FAIL: RSS grew by $(( rss_end - rss_start )) kB after warm-up"; ok=0
+fi
+max_us=$(sed -n 's/.* max=\([0-9]*\).*/\1/p' <<<"$lat")
+tol_us=$(python3 -c "print(int(($sct_ms - $cycle_ms) * 1000))")
+if [[ -z "$max_us" ]]; then echo "soak: FAIL: no output lateness in the status"; ok=0
+elif (( max_us > tol_us )); then echo "soak: FAIL: output cycle late by ${max_us} us > ${tol_us} us"; ok=0; fi
+grep -q "source ended" "$work/safetyd.err" || { echo "soak: FAIL: safetyd did not run to the end of the scenario"; ok=0; }
+[[ $ok -eq 1 ]] && echo "soak: PASS" || echo "soak: FAIL"
+[[ $ok -eq 1 ]]
