@@ -154,9 +154,11 @@ void Runtime::output_main() {
       break;
     }
     if (expirations > 1) overruns_.fetch_add(expirations - 1, std::memory_order_relaxed);
-    expired += expirations;
     {
-      const auto late = (clock_.now() - (timer_start + opt_.output_cycle * static_cast<std::int64_t>(expired))).count();
+      // Against the oldest expiry not yet served: with overruns, that cycle's send is the late one.
+      const auto due = timer_start + opt_.output_cycle * static_cast<std::int64_t>(expired + 1);
+      expired += expirations;
+      const auto late = (clock_.now() - due).count();
       const auto bin = static_cast<std::size_t>(std::clamp<std::int64_t>(late / kLatenessBinNs, 0,
                                                                          static_cast<std::int64_t>(kLatenessBins - 1)));
       lateness_[bin].fetch_add(1, std::memory_order_relaxed);

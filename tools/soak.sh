@@ -37,9 +37,10 @@ rm -rf "$work/log"
 width=${size%x*}
 height=${size#*x}
 
-# The scenario: one visit per 30 s slot (a person walks in from the door or the far side to a random point
-# 0.3-3.5 m from the robot, waits, and leaves), and in every second slot on average a camera fault (cover or
-# freeze, 1-4 s, a random camera) at a random moment. All from the seed.
+# The scenario, all from the seed: visits every 12-28 s (a person walks from a waiting place at the room's edge,
+# outside every field, to a random point 0.3-3.5 m from the base's edge, stays 1-8 s, and walks back), shared out
+# over the 8 people a scenario may have (64 waypoints each); and the scenario's 16 camera faults (cover or freeze,
+# 1-4 s, a random camera) at random moments, at least 20 s apart so each is reset before the next.
 python3 - "$work/soak_scene.toml" "$seconds" "$seed" "$width" "$height" <<'PY'
 import math, random, sys
 path, seconds, seed, w, h = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
@@ -48,32 +49,41 @@ scale = w / 640.0
 out = ["version = 1", 'name = "soak"', f'description = "soak, seed {seed}, {seconds:.0f} s"', f"seed = {seed}",
        f"duration_s = {seconds:.3f}", "[rig.intrinsics]", f"width = {w}", f"height = {h}",
        f"fx = {160.0 * scale:.4f}", f"fy = {160.0 * scale:.4f}", f"cx = {(w - 1) / 2:.4f}", f"cy = {(h - 1) / 2:.4f}"]
-slot = 30.0
-pid = 0
-t = 0.0
-faults = []
-while t + slot <= seconds:
-    pid += 1
-    start = t + rng.uniform(0.5, 4.0)
-    door = rng.choice([(-2.5, -3.6), (3.5, 2.0), (-3.0, 2.5)])
-    ang = rng.uniform(0, 2 * math.pi)
-    r = rng.uniform(0.9, 3.8)  # from the base centre: 0.3-3.5 m from the base's edge
-    tx, ty = max(-3.5, min(4.5, r * math.cos(ang))), max(-3.5, min(3.5, r * math.sin(ang)))
-    exit_ = rng.choice([(-2.5, -3.6), (3.5, 2.0), (-3.0, 2.5)])
-    wait = rng.uniform(1.0, 8.0)
-    out += ["[[person]]", f"id = {pid}", f"start_s = {start:.3f}",
-            "  [[person.waypoint]]", f"  x_m = {door[0]}", f"  y_m = {door[1]}",
-            "  [[person.waypoint]]", f"  x_m = {tx:.3f}", f"  y_m = {ty:.3f}", f"  speed_mps = {rng.uniform(0.6, 1.6):.2f}",
-            f"  wait_s = {wait:.2f}",
-            "  [[person.waypoint]]", f"  x_m = {exit_[0]}", f"  y_m = {exit_[1]}", f"  speed_mps = {rng.uniform(0.8, 1.5):.2f}"]
-    if rng.random() < 0.5:
-        fs = t + rng.uniform(5.0, slot - 6.0)
-        faults.append((rng.randint(0, 1), rng.choice(["cover", "freeze"]), fs, fs + rng.uniform(1.0, 4.0)))
-    t += slot
-for cam, kind, s, e in faults:
-    out += ["[[camera_fault]]", f"camera = {cam}", f'kind = "{kind}"', f"start_s = {s:.3f}", f"end_s = {e:.3f}"]
+homes = [(-3.7, -3.7), (-3.7, 3.7), (4.7, 3.7), (4.7, -3.7), (-3.7, -1.8), (-3.7, 1.8), (4.7, -1.8), (4.7, 1.8)]
+people = [{"home": homes[i], "free_at": 0.0, "wps": [(homes[i], 1.0, 0.0)]} for i in range(8)]
+visits = 0
+t = rng.uniform(1.0, 5.0)
+while t < seconds - 20.0:
+    free = [p for p in people if p["free_at"] <= t and len(p["wps"]) <= 62]
+    if free:
+        p = rng.choice(free)
+        (hx, hy), _, _ = p["wps"][-1]
+        # the previous waypoint's wait lasts until this visit starts
+        last = p["wps"][-1]
+        p["wps"][-1] = (last[0], last[1], last[2] + (t - p["free_at"]))
+        ang = rng.uniform(0, 2 * math.pi)
+        r = rng.uniform(0.9, 3.8)
+        tx, ty = max(-3.5, min(4.5, r * math.cos(ang))), max(-3.5, min(3.5, r * math.sin(ang)))
+        v1, v2, wait = rng.uniform(0.6, 1.6), rng.uniform(0.8, 1.5), rng.uniform(1.0, 8.0)
+        d = math.hypot(tx - hx, ty - hy)
+        p["wps"].append(((tx, ty), v1, wait))
+        p["wps"].append(((hx, hy), v2, 0.0))
+        p["free_at"] = t + d / v1 + wait + d / v2 + 0.5
+        visits += 1
+    t += rng.uniform(12.0, 28.0)
+for i, p in enumerate(people):
+    out += ["[[person]]", f"id = {i + 1}", "start_s = 0.0", "leave_at_end = false"]
+    for (x, y), v, wait in p["wps"]:
+        out += ["  [[person.waypoint]]", f"  x_m = {x:.3f}", f"  y_m = {y:.3f}", f"  speed_mps = {v:.2f}",
+                f"  wait_s = {wait:.2f}"]
+nf = 16 if seconds >= 400 else max(1, int(seconds // 25))
+slots = seconds / nf
+for k in range(nf):
+    s = k * slots + rng.uniform(3.0, max(3.5, slots - 20.0))
+    out += ["[[camera_fault]]", f"camera = {rng.randint(0, 1)}", f'kind = "{rng.choice(["cover", "freeze"])}"',
+            f"start_s = {s:.3f}", f"end_s = {s + rng.uniform(1.0, 4.0):.3f}"]
 open(path, "w").write("\n".join(out) + "\n")
-print(f"soak: scenario {path}: {pid} visits, {len(faults)} camera faults")
+print(f"soak: scenario {path}: {visits} visits by 8 people, {nf} camera faults")
 PY
 
 # The demo configuration, unpaced, manual restart (the operator resets), the decision log on, decisions to stdout
@@ -118,7 +128,6 @@ while kill -0 "$pid" 2>/dev/null; do
   (( r > rss_max )) && rss_max=$r
   if [[ -z "$rss_start" && $(( $(date +%s) - started )) -ge $warm_s ]]; then rss_start=$r; fi
   rss_end=$r
-  if [[ -n "$rss_start" ]]; then lat=$(grep '^output_lateness_us' <<<"$st" || true); fi
 done
 wait "$pid" || true
 trap - EXIT

@@ -8,10 +8,15 @@
 //   missed_stops        as `safety-eval safety` defines them: per person entry into the protective field P of the
 //                       active set, the first frame with true distance < P - S_s (the set's stopping distance)
 //                       must have output STOP or FAULT.
-//   faults              every fault newly latched (StepOutcome::latched_faults); explained when it matches an
-//                       injected camera fault of the scenario: a covered camera -> kCoveredLens, a frozen one ->
-//                       kFrozenImage, raised between the fault's start and its end plus `--fault-grace-s`.
-//   injected_detected   injected faults with at least one matching latched fault.
+//   faults              every fault newly latched (StepOutcome::latched_faults). Explained when it is raised
+//                       between an injected camera fault's start and its end plus `--fault-grace-s` and is either
+//                       that fault's own diagnostic (cover -> kCoveredLens, freeze -> kFrozenImage) or, while that
+//                       diagnostic is latched, one of its consequences: a camera that delivers no new frame (a
+//                       frozen one repeats its sequence number) means no new pair, hence kCameraTimeout,
+//                       kDeadlineMissed (no pair processed in time) and kStaleEvidence; a covered camera gives no
+//                       evidence, hence kStaleEvidence and kDeadlineMissed. Anything else is unexplained.
+//   injected_detected   injected faults whose own diagnostic is latched at some step in that window (it may have
+//                       been latched already by an earlier fault that no reset has cleared yet).
 // Exit code 0 when differences, gaps, missed stops and unexplained faults are all 0 and every injected fault was
 // detected; 1 otherwise; 2 when the inputs cannot be read.
 #include <algorithm>
@@ -40,11 +45,16 @@ struct SoakOptions {
   std::string log_dir;
   double fault_grace_s = 2.0;
   bool json = false;
+  bool trace = false;
 };
 
 int fail(const std::string& msg) {
   std::cerr << "safety-eval soak: " << msg << "\n";
   return 2;
+}
+
+std::uint32_t mask_bit(safety::Cause c) {
+  return 1U << (static_cast<unsigned>(c) - safety::FaultMask::kFirst);
 }
 
 struct FaultSeen {
@@ -113,20 +123,37 @@ int run_soak(const SoakOptions& o) {
       for (unsigned b = 0; b < 32; ++b) {
         if ((fresh & (1U << b)) == 0) continue;
         FaultSeen fs{t_s, static_cast<safety::Cause>(safety::FaultMask::kFirst + b), false};
-        for (std::size_t k = 0; k < spec->camera_faults.size(); ++k) {
-          const auto& cf = spec->camera_faults[k];
-          const safety::Cause want =
-              cf.kind == sim::CameraFault::kCover ? safety::Cause::kCoveredLens : safety::Cause::kFrozenImage;
-          if (fs.cause == want && t_s >= cf.start_s && t_s <= cf.end_s + o.fault_grace_s) {
-            fs.explained = true;
-            injected_hit[k] = true;
-          }
+        for (const auto& cf : spec->camera_faults) {
+          if (t_s < cf.start_s || t_s > cf.end_s + o.fault_grace_s) continue;
+          const bool cover = cf.kind == sim::CameraFault::kCover;
+          const safety::Cause own = cover ? safety::Cause::kCoveredLens : safety::Cause::kFrozenImage;
+          const bool own_latched = (r.out.latched_faults & mask_bit(own)) != 0;
+          const bool consequence = fs.cause == safety::Cause::kStaleEvidence ||
+                                   fs.cause == safety::Cause::kDeadlineMissed ||
+                                   (!cover && fs.cause == safety::Cause::kCameraTimeout);
+          if (fs.cause == own || (own_latched && consequence)) fs.explained = true;
         }
         faults.push_back(fs);
+      }
+      for (std::size_t k = 0; k < spec->camera_faults.size(); ++k) {
+        const auto& cf = spec->camera_faults[k];
+        const safety::Cause own =
+            cf.kind == sim::CameraFault::kCover ? safety::Cause::kCoveredLens : safety::Cause::kFrozenImage;
+        if (t_s >= cf.start_s && t_s <= cf.end_s + o.fault_grace_s && (r.out.latched_faults & mask_bit(own)) != 0)
+          injected_hit[k] = true;
       }
       if (r.kind != safety::StepKind::kFrame || frame == last_frame || !r.in.cameras[0].present) continue;
       last_frame = frame;
       sim.truth(frame, truth);
+      if (o.trace) {
+        std::fprintf(stderr, "t %.3f %s 0x%04x latched 0x%05x truth", t_s, safety::to_string(d.state),
+                     static_cast<unsigned>(d.cause), r.out.latched_faults);
+        for (const auto& p : truth.people) std::fprintf(stderr, " %d:%.2f", p.id, p.min_distance_m);
+        std::fprintf(stderr, " seen");
+        for (const auto& p : r.in.persons)
+          std::fprintf(stderr, " %d:%.2f/%u", p.track_id, p.distance_lo_m, static_cast<unsigned>(p.cameras));
+        std::fprintf(stderr, " valid %d\n", r.in.evidence_valid ? 1 : 0);
+      }
       const std::size_t set = std::min<std::size_t>(d.field_set, mcfg.zones.sets.size() - 1);
       const double P = mcfg.zones.sets[set].protective_m;
       const double S_s = mcfg.separation.levels[mcfg.zones.sets[set].speed_level].stop_distance_m;
@@ -183,10 +210,14 @@ int run_soak(const SoakOptions& o) {
     std::printf("  faults %zu (unexplained %zu), injected %zu, detected %zu, resets accepted %" PRIu64
                 " refused %" PRIu64 "\n",
                 faults.size(), unexplained, spec->camera_faults.size(), detected, resets_accepted, resets_refused);
+    std::size_t shown = 0;
     for (const auto& fs : faults)
-      if (!fs.explained)
+      if (!fs.explained && shown++ < 20)
         std::printf("  unexplained fault at %.2f s: 0x%04x %s\n", fs.t_s, static_cast<unsigned>(fs.cause),
                     safety::cause_message(fs.cause));
+    std::printf("  steps RUN %" PRIu64 " SLOW %" PRIu64 " STOP %" PRIu64 " FAULT %" PRIu64 "\n",
+                by_state[safety::SafetyState::kRun], by_state[safety::SafetyState::kSlow],
+                by_state[safety::SafetyState::kStop], by_state[safety::SafetyState::kFault]);
   }
   const bool ok = differences == 0 && gaps == 0 && missed == 0 && unexplained == 0 &&
                   detected == spec->camera_faults.size();
@@ -202,6 +233,7 @@ void register_soak(CLI::App& app, int& exit_code) {
   cmd->add_option("--log", opts->log_dir, "the daemon's decision_log_folder")->required();
   cmd->add_option("--fault-grace-s", opts->fault_grace_s, "a fault may latch this long after the injected one ends");
   cmd->add_flag("--json", opts->json, "print one JSON object");
+  cmd->add_flag("--trace", opts->trace, "per-frame decision, truth and the chain's persons on stderr");
   cmd->callback([opts, &exit_code] { exit_code = run_soak(*opts); });
 }
 
