@@ -21,3 +21,9 @@ set_tests_properties(daemon.unit_security_score daemon.unit_verify PROPERTIES LA
 add_test(NAME daemon.deb_contents COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_deb.sh ${CMAKE_BINARY_DIR} ${SAFETYD_ROOT})
 set_tests_properties(daemon.deb_contents PROPERTIES LABELS integration RUN_SERIAL TRUE)
 safetyd_add_gtest(decision_log_replay_test integration SOURCES decision_log_replay_test.cpp LIBS safetyd_daemon safetyd_config)
+# The soak's short version (docs/reliability.md): the real daemon for 60 s of simulated time at 160x120, unpaced,
+# seeded camera faults and operator resets; tools/soak.sh asserts replay, missed stops, faults, RSS, lateness.
+add_test(NAME daemon.soak_short
+         COMMAND bash ${SAFETYD_ROOT}/tools/soak.sh --seconds 60 --seed 7 --size 160x120 --build ${CMAKE_BINARY_DIR}
+                 --work ${CMAKE_BINARY_DIR}/soak-short)
+set_tests_properties(daemon.soak_short PROPERTIES LABELS integration RUN_SERIAL TRUE TIMEOUT 900)
