@@ -65,9 +65,8 @@ class Writer {
   }
   template <class T>
   void put(T v) {
-    using U = std::make_unsigned_t<T>;
-    auto u = static_cast<U>(v);
-    for (std::size_t i = 0; i < sizeof(T); ++i) out_.push_back(static_cast<std::uint8_t>((u >> (8 * i)) & 0xFFU));
+    const auto u = static_cast<std::uint64_t>(static_cast<std::make_unsigned_t<T>>(v));
+    for (std::size_t i = 0; i < sizeof(T); ++i) out_.push_back(static_cast<std::uint8_t>(u >> (8 * i)));
   }
 
  private:
@@ -126,11 +125,10 @@ class Reader {
       fail(name, "runs past the end of the record");
       return T{};
     }
-    using U = std::make_unsigned_t<T>;
-    U u = 0;
-    for (std::size_t i = 0; i < sizeof(T); ++i) u = static_cast<U>(u | (static_cast<U>(b_[pos_ + i]) << (8 * i)));
+    std::uint64_t u = 0;
+    for (std::size_t i = 0; i < sizeof(T); ++i) u |= static_cast<std::uint64_t>(b_[pos_ + i]) << (8 * i);
     pos_ += sizeof(T);
-    return static_cast<T>(u);
+    return static_cast<T>(static_cast<std::make_unsigned_t<T>>(u));
   }
   void fail(const char* name, const char* what) {
     if (failed()) return;

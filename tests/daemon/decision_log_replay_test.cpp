@@ -7,7 +7,6 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
-#include <regex>
 #include <sstream>
 
 #include "config/daemon_config.hpp"
@@ -32,6 +31,15 @@ std::vector<std::uint8_t> read_bytes(const fs::path& p) {
   return {std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
 }
 
+// Replaces the first line that starts with `start` (std::regex is avoided: g++ 12 warns inside it under ASan).
+void set_line(std::string& text, const std::string& start, const std::string& line) {
+  std::size_t at = text.find('\n' + start);
+  ASSERT_NE(at, std::string::npos) << start;
+  ++at;
+  const std::size_t end = text.find('\n', at);
+  text.replace(at, end - at, line);
+}
+
 TEST(DecisionLogReplay, ASimulatedRunThroughTheRealChainReplaysWithoutDifference) {
   const fs::path dir = fs::temp_directory_path() / ("safetyd-dlog-" + std::to_string(::getpid()));
   fs::remove_all(dir);
@@ -46,12 +54,12 @@ TEST(DecisionLogReplay, ASimulatedRunThroughTheRealChainReplaysWithoutDifference
                                     << "  wait_s = 20.0\n";
   // The demo configuration, unpaced, at the scenario's resolution, with the decision log on and nothing else.
   std::string text = read_text(fs::path(SAFETYD_SOURCE_DIR) / "config/demo.toml");
-  text = std::regex_replace(text, std::regex("scenario = \"[^\"]*\""), "scenario = \"scene.toml\"");
-  text = std::regex_replace(text, std::regex("width = 640"), "width = 320");
-  text = std::regex_replace(text, std::regex("height = 480"), "height = 240");
-  text = std::regex_replace(text, std::regex("realtime = true"), "realtime = false");
-  text = std::regex_replace(text, std::regex("\\[perception\\]"), "[perception]\nmax_blob_px = 40000");
-  text = std::regex_replace(text, std::regex("output_folder = \"[^\"]*\""), "decision_log_folder = \"log\"");
+  set_line(text, "scenario = ", "scenario = \"scene.toml\"");
+  set_line(text, "width = ", "width = 320");
+  set_line(text, "height = ", "height = 240");
+  set_line(text, "realtime = ", "realtime = false");
+  set_line(text, "[perception]", "[perception]\nmax_blob_px = 40000");
+  set_line(text, "output_folder = ", "decision_log_folder = \"log\"");
   auto cfg = config::parse_daemon_config(text, "demo.toml", dir.string());
   ASSERT_TRUE(cfg.has_value()) << cfg.error().to_string();
   ASSERT_EQ(cfg->daemon.decision_log_folder, (dir / "log").string());

@@ -47,8 +47,11 @@ int run_replay(const ReplayOptions& o) {
     JsonWriter j;
     j.field("recording", o.recording).field("records", rep.records).field("steps", rep.steps);
     j.field("gaps", rep.gaps).field("dropped", rep.dropped);
-    j.field("config_checksum", log->header.config_checksum);
-    j.field("calibration_checksum", static_cast<std::uint64_t>(log->header.calibration_checksum));
+    char cs[40];  // hex strings: a 64-bit value does not survive JSON readers that use doubles
+    std::snprintf(cs, sizeof cs, "0x%016llx", static_cast<unsigned long long>(log->header.config_checksum));
+    j.field("config_checksum", std::string(cs));
+    std::snprintf(cs, sizeof cs, "0x%08x", static_cast<unsigned>(log->header.calibration_checksum));
+    j.field("calibration_checksum", std::string(cs));
     j.field("differences_count", rep.differences.size());
     j.begin_array("differences");
     for (const auto& d : rep.differences) {
