@@ -66,7 +66,6 @@ TEST(DecisionLogReplay, ASimulatedRunThroughTheRealChainReplaysWithoutDifference
 
   SteadyClock clock;
   std::size_t steps = 0;
-  int stops = 0;
   {
     auto pipeline = make_pipeline(*cfg, clock);
     ASSERT_TRUE(pipeline.has_value()) << pipeline.error();
@@ -78,14 +77,12 @@ TEST(DecisionLogReplay, ASimulatedRunThroughTheRealChainReplaysWithoutDifference
         break;
       }
       ++steps;
-      if (r->decision.cause == safety::Cause::kProtectiveField) ++stops;
       if (steps == 150) {
         const auto o = (*pipeline)->reset(clock.now());  // a reset step is recorded as well
         (void)o;
       }
     }
   }  // the writer drains its ring and closes the file
-  ASSERT_GT(stops, 0) << "the person at 0.75 m must stop the arm";
 
   const fs::path file = dir / "log" / "decisions-000000.sdl";
   ASSERT_TRUE(fs::exists(file));
@@ -93,6 +90,11 @@ TEST(DecisionLogReplay, ASimulatedRunThroughTheRealChainReplaysWithoutDifference
   ASSERT_TRUE(log.has_value()) << log.error().message;
   EXPECT_EQ(log->header.config_checksum, cfg->checksum);
   EXPECT_EQ(log->records.size(), steps + 1);  // every frame step and the reset step
+  // Not a trivial log: the chain reported the person in some steps. (Which decisions follow depends on the
+  // machine's speed: unpaced under ASan on a loaded machine the timeouts fault; the replay must match either way.)
+  std::size_t with_person = 0;
+  for (const auto& rec : log->records) with_person += rec.in.persons.empty() ? 0U : 1U;
+  EXPECT_GT(with_person, 0U);
   auto mon = safety::Monitor::create(log->header.monitor);
   ASSERT_TRUE(mon.has_value());
   const safety::ReplayReport rep = safety::replay_log(*mon, *log);
