@@ -60,8 +60,10 @@ struct ChainConfig {
   // Held, merged or coasting tracks (no blob this frame): the pixel bound is multiplied by this.
   double coast_bound_factor = 2.0;
   // One-camera regions are cut to the stretch the other camera could not see without detecting someone
-  // (vision::carve_by_other_view), when that camera's detection is valid and its image healthy.
-  bool carve_single_camera = true;
+  // (vision::carve_by_other_view), when that camera's detection is valid and its image healthy. Off: it trusts the
+  // other camera's *absence* of a detection, so a person that camera misses could be carved away and the lower
+  // bound raised; a bound must not depend on detection recall. Kept for evaluation (docs/performance.md).
+  bool carve_single_camera = false;
   // Stereo nominal from the blob's pixels put on the body around the triangulated axis (nearest_body_distance)
   // instead of the head top's column minus body_nominal_radius_m. Nominal only; the bound is unchanged.
   bool nominal_from_blob = true;

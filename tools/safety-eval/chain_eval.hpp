@@ -38,14 +38,17 @@ struct ScenarioChain {
   std::unique_ptr<safety::PersonChain> chain;
 };
 
-inline Expected<ScenarioChain, std::string> open_scenario_chain(const std::string& path) {
+// `carve`: ChainConfig::carve_single_camera (off in the product; `safety-eval distance --carve` evaluates it).
+inline Expected<ScenarioChain, std::string> open_scenario_chain(const std::string& path, bool carve = false) {
   auto spec = config::load_scenario(path);
   if (!spec) return unexpected(spec.error().to_string());
   auto simr = sim::Simulator::create(*spec);
   if (!simr) return unexpected(path + ": " + simr.error().message);
   ScenarioChain sc;
   sc.sim = std::make_unique<sim::Simulator>(std::move(*simr));
-  auto chainr = safety::PersonChain::create(sc.sim->rig(), chain_config_for(*spec));
+  safety::ChainConfig cc = chain_config_for(*spec);
+  cc.carve_single_camera = carve;
+  auto chainr = safety::PersonChain::create(sc.sim->rig(), cc);
   if (!chainr) return unexpected(std::string("chain: ") + safety::to_string(chainr.error()));
   sc.chain = std::make_unique<safety::PersonChain>(std::move(*chainr));
   sc.spec = std::move(*spec);

@@ -53,6 +53,7 @@ struct DistanceOptions {
   std::int64_t first_frame = 0;
   double warmup_s = 1.0;
   bool trace = false;
+  bool carve = false;
   std::int64_t dump_frame = -1;
 };
 
@@ -95,7 +96,7 @@ int fail(const std::string& msg) {
 }
 
 int run_distance(const DistanceOptions& o) {
-  auto opened = open_scenario_chain(o.scenario);
+  auto opened = open_scenario_chain(o.scenario, o.carve);
   if (!opened) return fail(opened.error());
   const sim::ScenarioSpec* spec = &opened->spec;
   sim::Simulator& sim = *opened->sim;
@@ -293,6 +294,7 @@ void register_distance(CLI::App& app, int& exit_code) {
   cmd->add_option("--warmup", opts->warmup_s, "seconds before located_share counts")->check(CLI::NonNegativeNumber);
   cmd->add_option("--dump-frame", opts->dump_frame, "write /tmp/chain_dump_<cam>.png of this frame");
   cmd->add_flag("--trace", opts->trace, "per-frame estimates on stderr");
+  cmd->add_flag("--carve", opts->carve, "cut one-camera regions by the other camera's negative evidence (off in the product)");
   cmd->callback([opts, &exit_code] { exit_code = run_distance(*opts); });
 }
 
