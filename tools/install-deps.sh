@@ -10,6 +10,7 @@ PKGS=(
   libtomlplusplus-dev libcli11-dev
   libgtest-dev libgmock-dev googletest libbenchmark-dev
   clang clang-format clang-tidy libclang-rt-14-dev
+  python3 procps
 )
 
 missing=()

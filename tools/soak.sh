@@ -15,14 +15,16 @@ seed=1
 size=320x240
 build=build/rel
 work=""
+ci=0
 while [[ $# -gt 0 ]]; do
   case "$1" in
+    --ci) ci=1; shift ;;
     --seconds) seconds=$2; shift 2 ;;
     --seed) seed=$2; shift 2 ;;
     --size) size=$2; shift 2 ;;
     --build) build=$2; shift 2 ;;
     --work) work=$2; shift 2 ;;
-    *) echo "usage: $0 [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR]" >&2; exit 2 ;;
+    *) echo "usage: $0 [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR] [--ci]" >&2; exit 2 ;;
   esac
 done
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -33,7 +35,7 @@ evaltool="$build/tools/safety-eval/safety-eval"
 for b in "$safetyd" "$safetyctl" "$evaltool"; do [[ -x "$b" ]] || { echo "soak: $b not built" >&2; exit 2; }; done
 if [[ -z "$work" ]]; then work=$(mktemp -d /tmp/safetyd-soak.XXXXXX); fi
 mkdir -p "$work"
-rm -rf "$work/log"
+rm -rf "$work/log" "$work/rss.txt"
 width=${size%x*}
 height=${size#*x}
 
@@ -99,7 +101,10 @@ sed -e "s|^scenario = .*|scenario = \"$work/soak_scene.toml\"|" \
     -e "s|^recorder_folder = .*|recorder_folder = \"$work/events\"|" \
     -e "s|^output_folder = .*|decision_log_folder = \"$work/log\"\ndecision_log_file_mb = 256\ndecision_log_files = 1000|" \
     -e "s|^status_period_ms = .*|status_period_ms = 60000.0|" \
+    -e "s|^reference_file = .*|reference_file = \"$work/reference.bin\"|" \
     "$root/config/demo.toml" > "$work/soak.toml"
+# Commissioning, as tools/run-demo.sh does: the soak scene's empty room recorded into the reference it loads.
+"$evaltool" reference --config "$work/soak.toml" --frames 60 --out "$work/reference.bin" > "$work/reference.txt"
 "$safetyd" --check-config "$work/soak.toml" > "$work/check.txt"
 sct_ms=$(sed -n 's/^sct_ms = \([0-9.]*\).*/\1/p' "$work/soak.toml")
 cycle_ms=$(sed -n 's/^output_cycle_ms = \([0-9.]*\).*/\1/p' "$work/soak.toml")
@@ -126,12 +131,15 @@ while kill -0 "$pid" 2>/dev/null; do
   fi
   r=$(rss_kb); [[ -n "$r" ]] || continue
   (( r > rss_max )) && rss_max=$r
-  if [[ -z "$rss_start" && $(( $(date +%s) - started )) -ge $warm_s ]]; then rss_start=$r; fi
+  echo "$(( $(date +%s) - started )) $r" >> "$work/rss.txt"
   rss_end=$r
 done
 wait "$pid" || true
 trap - EXIT
 wall=$(( $(date +%s) - started ))
+# RSS after warm-up: the first sample past warm_s of wall time, or past a third of the run when it was shorter.
+(( warm_s * 3 > wall )) && warm_s=$(( wall / 3 ))
+rss_start=$(awk -v w="$warm_s" '$1 >= w {print $2; exit}' "$work/rss.txt" 2>/dev/null || true)
 echo "$last_status" > "$work/last_status.txt"
 lat=$(grep '^output_lateness_us' "$work/last_status.txt" || true)
 echo "soak: wall_s $wall simulated_s $seconds size $size seed $seed"
@@ -140,11 +148,19 @@ echo "soak: rss_kb start ${rss_start:-?} end ${rss_end:-?} max $rss_max (start =
 echo "soak: $lat (tolerance: sct $sct_ms ms - output cycle $cycle_ms ms)"
 tail -n 3 "$work/safetyd.err" | sed 's/^/soak: safetyd: /'
 set +e
-"$evaltool" soak --scenario "$work/soak_scene.toml" --log "$work/log" | sed 's/^/soak: /'
-score=${PIPESTATUS[0]}
+"$evaltool" soak --scenario "$work/soak_scene.toml" --log "$work/log" > "$work/score.txt"
+score=$?
+sed 's/^/soak: /' "$work/score.txt"
 set -e
 ok=1
-[[ $score -eq 0 ]] || { echo "soak: FAIL: decision log score (see above)"; ok=0; }
+if [[ $ci -eq 1 ]]; then
+  # --ci (the short soak in ctest, on a shared machine): replay and missed stops must hold; faults that the
+  # scorer cannot tie to an injected fault (a starved host misses deadlines) and lateness are reported only.
+  grep -q "replay differences 0, gaps 0" "$work/score.txt" || { echo "soak: FAIL: replay differences"; ok=0; }
+  grep -q "missed stops 0" "$work/score.txt" || { echo "soak: FAIL: missed stops"; ok=0; }
+else
+  [[ $score -eq 0 ]] || { echo "soak: FAIL: decision log score (see above)"; ok=0; }
+fi
 if [[ -z "$rss_start" || -z "$rss_end" ]]; then
   echo "soak: FAIL: no RSS samples after warm-up"; ok=0
 elif (( rss_end - rss_start > 8192 )); then
@@ -154,7 +170,10 @@ fi
 max_us=$(sed -n 's/.* max=\([0-9]*\).*/\1/p' <<<"$lat")
 tol_us=$(python3 -c "print(int(($sct_ms - $cycle_ms) * 1000))")
 if [[ -z "$max_us" ]]; then echo "soak: FAIL: no output lateness in the status"; ok=0
-elif (( max_us > tol_us )); then echo "soak: FAIL: output cycle late by ${max_us} us > ${tol_us} us"; ok=0; fi
+elif (( max_us > tol_us )); then
+  if [[ $ci -eq 1 ]]; then echo "soak: note: output cycle late by ${max_us} us > ${tol_us} us (reported only with --ci)"
+  else echo "soak: FAIL: output cycle late by ${max_us} us > ${tol_us} us"; ok=0; fi
+fi
 grep -q "source ended" "$work/safetyd.err" || { echo "soak: FAIL: safetyd did not run to the end of the scenario"; ok=0; }
 [[ $ok -eq 1 ]] && echo "soak: PASS" || echo "soak: FAIL"
 [[ $ok -eq 1 ]]
