@@ -409,16 +409,20 @@ void PersonChain::build_explained(std::size_t c) noexcept {
 // One-camera region of candidate `k` of camera `c`, narrowed by the track's last stereo region if it has one.
 bool PersonChain::single_regions(std::size_t c, std::size_t k, MonoTime t, bool& far_clamped) noexcept {
   const vision::MatchCandidate& cand = candidates_[c][k];
+  const TrackMemory* mem = memory_for(c, static_cast<std::uint32_t>(cand.id), false);
   vision::WorkspaceLimits top = cfg_.workspace;
   // Clamped into the workspace's height range (a configuration with a low ceiling keeps a non-empty stretch).
   top.z_min_m = std::clamp(cfg_.min_top_height_m, top.z_min_m, top.z_min_m + 0.5 * (top.z_max_m - top.z_min_m));
+  // The top pixel is a head (>= min_top_height) only for a track that was once a whole person in stereo; a track
+  // without a stereo fix may be a fragment (a hand, a leg, half a body behind the arm) whose top is lower, so its
+  // stretch goes down to the floor: nearer, never farther than the truth could be.
+  if (mem == nullptr || !mem->has_prior) top = cfg_.workspace;
   auto ray = vision::single_camera_interval(rig_.cameras[c], static_cast<int>(c), cand.px, cand.noise, top);
   // A ray that never rises to min_top_height (an object's top below the cameras' horizon: not a standing person,
   // or one lying down) gets the whole workspace down to the floor: still bounded, never dropped.
   if (!ray) ray = vision::single_camera_interval(rig_.cameras[c], static_cast<int>(c), cand.px, cand.noise, cfg_.workspace);
   if (!ray) return false;
   vision::PositionInterval region = *ray;
-  const TrackMemory* mem = memory_for(c, static_cast<std::uint32_t>(cand.id), false);
   have_single_nominal_ = false;
   if (mem != nullptr && mem->has_prior) {
     const double dt = std::max(0.0, static_cast<double>((t - mem->prior_t).count()) * 1e-9);
