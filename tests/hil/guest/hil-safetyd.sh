@@ -355,10 +355,14 @@ sigkill_arm_stopped() {
   lost="$(tl_first "$m" '"event":"link_lost"')"; echo "$lost"
   echo "$lost" | grep -q '"last_error":"sct_timeout"' || fail "not an SCT timeout"
   tl_first "$m" '"event":"stop_begin"' || true
-  # Stopped by the SCT if it was moving (a STOPPED event after the loss), or standing already.
-  hil-until 10 sh -c "grep '\"event\":\"arm_state\"' $TL | tail -n 1 | grep -q STOPPED" ||
-    fail "the arm is $(arm_state_now) after the kill"
-  tl_first "$m" "$STOPPED" || say "the arm was already STOPPED when the daemon was killed"
+  # Stopped by the SCT if it was moving (a STOPPED state after the loss), or standing already when the daemon died.
+  # Not "still stopped now": the HIL config allows automatic restart, so the restarted daemon may command RUN again
+  # once its restart clear time has passed (docs/hil.md; a latched restart after an abnormal exit is not built).
+  before="$(head -n "$m" "$TL" | grep '"event":"arm_state"' | tail -n 1)"
+  if ! tl_wait "$m" "$STOPPED" 10; then
+    echo "$before" | grep -q STOPPED || fail "the arm did not stop after the kill (state before it: $before)"
+    say "the arm was already STOPPED when the daemon was killed"
+  fi
   first="$(tl_first "$m" '"event":"command"')"; echo "$first"
   # The new process starts at STOP (start-up, then the restart interlock's clear time); the timeline logs a command
   # only when it differs from the last one, so its first entry may be either.
