@@ -60,6 +60,8 @@ TEST(DecisionLogReplay, ASimulatedRunThroughTheRealChainReplaysWithoutDifference
   set_line(text, "realtime = ", "realtime = false");
   set_line(text, "[perception]", "[perception]\nmax_blob_px = 40000");
   set_line(text, "output_folder = ", "decision_log_folder = \"log\"");
+  set_line(text, "recorder_folder = ", "recorder_folder = \"\"");
+  set_line(text, "reference_file = ", "# no commissioning reference: the scene differs from the demo's");
   auto cfg = config::parse_daemon_config(text, "demo.toml", dir.string());
   ASSERT_TRUE(cfg.has_value()) << cfg.error().to_string();
   ASSERT_EQ(cfg->daemon.decision_log_folder, (dir / "log").string());
