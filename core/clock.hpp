@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <limits>
 
 namespace safetyd {
 
@@ -19,13 +20,28 @@ struct MonoTime {
   }
   [[nodiscard]] constexpr double seconds() const { return static_cast<double>(ns) * 1e-9; }
   constexpr auto operator<=>(const MonoTime&) const = default;
-  constexpr MonoTime operator+(Duration d) const { return MonoTime{ns + d.count()}; }
-  constexpr MonoTime operator-(Duration d) const { return MonoTime{ns - d.count()}; }
-  constexpr Duration operator-(MonoTime o) const { return Duration{ns - o.ns}; }
+  // Arithmetic saturates at the int64 limits instead of overflowing: a garbage timestamp from a driver or a
+  // replayed log must give a huge age (stale, so STOP), never undefined behaviour.
+  constexpr MonoTime operator+(Duration d) const { return MonoTime{sat_add(ns, d.count())}; }
+  constexpr MonoTime operator-(Duration d) const { return MonoTime{sat_sub(ns, d.count())}; }
+  constexpr Duration operator-(MonoTime o) const { return Duration{sat_sub(ns, o.ns)}; }
   constexpr MonoTime& operator+=(Duration d) {
-    ns += d.count();
+    ns = sat_add(ns, d.count());
     return *this;
   }
+
+  [[nodiscard]] static constexpr std::int64_t sat_add(std::int64_t a, std::int64_t b) {
+    std::int64_t r = 0;
+    if (__builtin_add_overflow(a, b, &r)) return b > 0 ? kMax : kMin;
+    return r;
+  }
+  [[nodiscard]] static constexpr std::int64_t sat_sub(std::int64_t a, std::int64_t b) {
+    std::int64_t r = 0;
+    if (__builtin_sub_overflow(a, b, &r)) return b < 0 ? kMax : kMin;
+    return r;
+  }
+  static constexpr std::int64_t kMax = std::numeric_limits<std::int64_t>::max();
+  static constexpr std::int64_t kMin = std::numeric_limits<std::int64_t>::min();
 };
 
 class MonotonicClock {

@@ -599,6 +599,13 @@ ReplayReport replay_log(const Monitor& monitor, const DecodedLog& log) {
         rep.differences.push_back({r.step, i, {"prev." + d.field, d.recorded, d.replayed}});
       }
     }
+    if (auto ok = monitor.check_state(r.prev); !ok) {
+      // Not this monitor's state (a corrupt or foreign log): report it, do not step on it.
+      rep.differences.push_back({r.step, i, {"prev", ok.error().message, "not replayable"}});
+      ++rep.rejected;
+      have = false;
+      continue;
+    }
     const StepResult res = monitor.step(r.prev, r.in, r.now);
     ++rep.steps;
     for (auto& d : compare_outcomes(r.out, outcome_of(res))) {

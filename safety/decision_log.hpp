@@ -102,6 +102,7 @@ struct ReplayReport {
   std::size_t records = 0;
   std::size_t steps = 0;
   std::size_t gaps = 0;
+  std::size_t rejected = 0;  // records whose recorded state this monitor cannot have produced (not stepped)
   std::uint64_t dropped = 0;
   std::vector<ReplayDifference> differences;
 };

@@ -1,5 +1,7 @@
 #include "safety/monitor.hpp"
 
+#include "core/panic.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -116,7 +118,22 @@ MonitorState Monitor::initial_state() const noexcept {
   return s;
 }
 
+Expected<void, ValidationError> Monitor::check_state(const MonitorState& s) const {
+  const auto n = cfg_.zones.sets.size();
+  if (s.fields.active >= n)
+    return unexpected(ValidationError{format_message("active field set %u does not exist (%zu sets)",
+                                                     static_cast<unsigned>(s.fields.active), n)});
+  if (s.fields.pending < -1 || s.fields.pending >= static_cast<std::int16_t>(n))
+    return unexpected(ValidationError{format_message("pending field set %d does not exist (%zu sets)",
+                                                     static_cast<int>(s.fields.pending), n)});
+  return {};
+}
+
 StepResult Monitor::step(const MonitorState& prev, const MonitorInputs& in, MonoTime now) const noexcept {
+  // A state this monitor did not produce is a bug in the caller (replay checks with check_state first).
+  SAFETYD_ENFORCE(prev.fields.active < cfg_.zones.sets.size() && prev.fields.pending >= -1 &&
+                      prev.fields.pending < static_cast<std::int16_t>(cfg_.zones.sets.size()),
+                  "monitor state names a field set that does not exist");
   StepResult r;
   EventSink events(r, now);
   MonitorState s = prev;

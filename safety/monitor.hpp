@@ -123,7 +123,10 @@ class Monitor {
   [[nodiscard]] static Expected<Monitor, ValidationError> create(const MonitorConfig& cfg);
 
   [[nodiscard]] MonitorState initial_state() const noexcept;
+  // `prev` must be a state this monitor produced (initial_state or an earlier step): step() indexes the field
+  // sets with it. A state from outside (a replayed log) goes through check_state first.
   [[nodiscard]] StepResult step(const MonitorState& prev, const MonitorInputs& in, MonoTime now) const noexcept;
+  [[nodiscard]] Expected<void, ValidationError> check_state(const MonitorState& s) const;
 
   [[nodiscard]] const MonitorConfig& config() const noexcept { return cfg_; }
   // The minimum separation of each field set (same order as config().zones.sets).

@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <cstdint>
+#include <limits>
 #include <string>
 
 #include "core/clock.hpp"
@@ -95,6 +97,23 @@ TEST(Clock, SteadyClockIsMonotonic) {
   const MonoTime a = clock.now();
   const MonoTime b = clock.now();
   EXPECT_LE(a, b);
+}
+
+TEST(Clock, ArithmeticSaturatesInsteadOfOverflowing) {
+  // The decision-log fuzzer found a replayed frame stamp near INT64_MIN: now - stamp overflowed (UB).
+  constexpr std::int64_t kMax = std::numeric_limits<std::int64_t>::max();
+  constexpr std::int64_t kMin = std::numeric_limits<std::int64_t>::min();
+  const MonoTime now = MonoTime::from_ns(57'985'478'667'108'508);
+  EXPECT_EQ((now - MonoTime::from_ns(kMin + 5)).count(), kMax);
+  EXPECT_EQ((MonoTime::from_ns(kMin + 5) - now).count(), kMin);
+  EXPECT_EQ((MonoTime::from_ns(kMax - 1) + std::chrono::seconds(1)).ns, kMax);
+  EXPECT_EQ((MonoTime::from_ns(kMin + 1) - std::chrono::seconds(1)).ns, kMin);
+  MonoTime t = MonoTime::from_ns(kMax - 3);
+  t += std::chrono::nanoseconds(10);
+  EXPECT_EQ(t.ns, kMax);
+  // In range, nothing changes.
+  EXPECT_EQ((MonoTime::from_ns(-5) - MonoTime::from_ns(7)).count(), -12);
+  EXPECT_EQ((MonoTime::from_ns(-5) + std::chrono::nanoseconds(7)).ns, 2);
 }
 
 }  // namespace

@@ -60,7 +60,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (mon) {
     const safety::ReplayReport rep = safety::replay_log(*mon, *log);
     FUZZ_CHECK(rep.records == log->records.size());
-    FUZZ_CHECK(rep.steps + rep.gaps == rep.records);
+    FUZZ_CHECK(rep.steps + rep.gaps + rep.rejected == rep.records);
     for (const auto& d : rep.differences) FUZZ_CHECK(!d.diff.field.empty());
   }
   return 0;

@@ -46,7 +46,7 @@ int run_replay(const ReplayOptions& o) {
   if (o.json) {
     JsonWriter j;
     j.field("recording", o.recording).field("records", rep.records).field("steps", rep.steps);
-    j.field("gaps", rep.gaps).field("dropped", rep.dropped);
+    j.field("gaps", rep.gaps).field("rejected", rep.rejected).field("dropped", rep.dropped);
     char cs[40];  // hex strings: a 64-bit value does not survive JSON readers that use doubles
     std::snprintf(cs, sizeof cs, "0x%016llx", static_cast<unsigned long long>(log->header.config_checksum));
     j.field("config_checksum", std::string(cs));
@@ -61,8 +61,10 @@ int run_replay(const ReplayOptions& o) {
     j.end();
     std::cout << j.str() << "\n";
   } else {
-    std::printf("%s: %zu records, %zu steps replayed, %zu gaps (%llu records dropped by the writer)\n",
-                o.recording.c_str(), rep.records, rep.steps, rep.gaps, static_cast<unsigned long long>(rep.dropped));
+    std::printf("%s: %zu records, %zu steps replayed, %zu gaps (%llu records dropped by the writer), %zu records "
+                "with a state this monitor cannot have produced\n",
+                o.recording.c_str(), rep.records, rep.steps, rep.gaps, static_cast<unsigned long long>(rep.dropped),
+                rep.rejected);
     for (const auto& d : rep.differences) {
       std::printf("  step %llu (record %zu): %s recorded %s replayed %s\n", static_cast<unsigned long long>(d.step),
                   d.record, d.diff.field.c_str(), d.diff.recorded.c_str(), d.diff.replayed.c_str());
