@@ -1,5 +1,7 @@
 #include "config/calibration_io.hpp"
 
+#include "config/strict_yaml.hpp"
+
 #include <algorithm>
 #include <string_view>
 
@@ -39,60 +41,101 @@ const char* model_error_text(vision::CameraModelError e) {
 
 bool all_finite(const cv::Mat& m) { return cv::checkRange(m, true, nullptr, -1e12, 1e12); }
 
-// `path` names the source in messages; `fs` is open on a file or on text in memory.
-Expected<LoadedCamera, ConfigError> load_impl(cv::FileStorage& fs, const std::string& path, PoseRequirement pose) {
-  if (!fs.isOpened()) return unexpected(make_error(path, ConfigErrc::kFileUnreadable, "", "cannot open file"));
-
+// `path` names the source in messages; `root` is the document read by the strict reader (config/strict_yaml.hpp).
+Expected<LoadedCamera, ConfigError> load_impl(const YamlNode& root, const std::string& path, PoseRequirement pose) {
   LoadedCamera out;
-  const cv::FileNode model = fs["model"];
-  if (!model.empty()) {
-    if (!model.isString()) return unexpected(make_error(path, ConfigErrc::kWrongType, "model", "expected a string"));
-    const std::string m = model.string();
+  auto at_line = [&](ConfigError e, const YamlNode* n) {
+    if (n != nullptr) e.line = n->line;
+    return e;
+  };
+  if (const YamlNode* model = root.find("model")) {
+    if (!model->is_scalar())
+      return unexpected(at_line(make_error(path, ConfigErrc::kWrongType, "model", "expected a string"), model));
+    const std::string& m = model->text;
     if (m != "kannala_brandt4" && m != "equidistant") {
-      return unexpected(make_error(path, ConfigErrc::kBadValue, "model",
-                                   "\"" + m + "\" is not supported (kannala_brandt4 or equidistant)"));
+      return unexpected(at_line(make_error(path, ConfigErrc::kBadValue, "model",
+                                           "\"" + m + "\" is not supported (kannala_brandt4 or equidistant)"),
+                                model));
     }
   }
 
   auto read_int = [&](const char* key, int& v) -> Expected<void, ConfigError> {
-    const cv::FileNode n = fs[key];
-    if (n.empty()) return unexpected(make_error(path, ConfigErrc::kMissingKey, key, "required key is missing"));
-    if (!n.isInt()) return unexpected(make_error(path, ConfigErrc::kWrongType, key, "expected an integer"));
-    v = static_cast<int>(n);
-    if (v <= 0 || v > 16384) {
-      return unexpected(make_error(path, ConfigErrc::kOutOfRange, key, "must be in [1, 16384]"));
+    const YamlNode* n = root.find(key);
+    if (n == nullptr) return unexpected(make_error(path, ConfigErrc::kMissingKey, key, "required key is missing"));
+    const auto i = n->as_int();
+    if (!i) return unexpected(at_line(make_error(path, ConfigErrc::kWrongType, key, "expected an integer"), n));
+    if (*i <= 0 || *i > 16384) {
+      return unexpected(at_line(make_error(path, ConfigErrc::kOutOfRange, key, "must be in [1, 16384]"), n));
     }
+    v = static_cast<int>(*i);
     return {};
   };
   auto read_mat = [&](const char* key, int rows, int cols, cv::Mat& m, bool allow_transpose)
       -> Expected<void, ConfigError> {
-    const cv::FileNode n = fs[key];
-    if (n.empty()) return unexpected(make_error(path, ConfigErrc::kMissingKey, key, "required key is missing"));
-    if (!n.isMap()) {
-      return unexpected(make_error(path, ConfigErrc::kWrongType, key, "expected an !!opencv-matrix"));
+    const YamlNode* n = root.find(key);
+    if (n == nullptr) return unexpected(make_error(path, ConfigErrc::kMissingKey, key, "required key is missing"));
+    if (n->kind != YamlNode::Kind::kMap || n->tag != "!!opencv-matrix") {
+      return unexpected(at_line(make_error(path, ConfigErrc::kWrongType, key, "expected an !!opencv-matrix"), n));
     }
-    // The declared shape is checked before OpenCV allocates rows x cols: a corrupt "cols" made it allocate 48 GB
-    // (tests/fuzz/fuzz_camera_yaml).
-    const cv::FileNode nr = n["rows"], nc = n["cols"];
-    if (!nr.isInt() || !nc.isInt() ||
-        !((static_cast<int>(nr) == rows && static_cast<int>(nc) == cols) ||
-          (allow_transpose && static_cast<int>(nr) == cols && static_cast<int>(nc) == rows))) {
-      return unexpected(make_error(path, ConfigErrc::kBadValue, key,
-                                   "expected a " + std::to_string(rows) + "x" + std::to_string(cols) +
-                                       " !!opencv-matrix (rows, cols)"));
+    for (std::size_t i = 0; i < n->names.size(); ++i) {
+      const std::string& k = n->names[i];
+      if (k != "rows" && k != "cols" && k != "dt" && k != "data")
+        return unexpected(at_line(make_error(path, ConfigErrc::kUnknownKey, std::string(key) + "." + k,
+                                             "unknown key in an !!opencv-matrix (rows, cols, dt, data)"),
+                                  &n->items[i]));
     }
-    n >> m;
-    if (m.empty()) return unexpected(make_error(path, ConfigErrc::kWrongType, key, "expected an !!opencv-matrix"));
-    if (allow_transpose && m.rows == cols && m.cols == rows) m = m.t();
-    if (m.rows != rows || m.cols != cols || m.channels() != 1) {
-      return unexpected(make_error(path, ConfigErrc::kBadValue, key,
-                                   "expected a " + std::to_string(rows) + "x" + std::to_string(cols) +
-                                       " matrix, found " + std::to_string(m.rows) + "x" + std::to_string(m.cols)));
+    const YamlNode* nr = n->find("rows");
+    const YamlNode* nc = n->find("cols");
+    const auto r = nr ? nr->as_int() : std::nullopt;
+    const auto c = nc ? nc->as_int() : std::nullopt;
+    const bool straight = r && c && *r == rows && *c == cols;
+    const bool transposed = allow_transpose && r && c && *r == cols && *c == rows;
+    if (!straight && !transposed) {
+      return unexpected(at_line(make_error(path, ConfigErrc::kBadValue, key,
+                                           "expected a " + std::to_string(rows) + "x" + std::to_string(cols) +
+                                               " !!opencv-matrix (rows, cols)"),
+                                n));
     }
-    m.convertTo(m, CV_64F);
-    if (!all_finite(m)) return unexpected(make_error(path, ConfigErrc::kBadValue, key, "contains NaN or Inf"));
+    const YamlNode* dt = n->find("dt");
+    if (dt == nullptr || !dt->is_scalar() || (dt->text != "d" && dt->text != "f"))
+      return unexpected(at_line(make_error(path, ConfigErrc::kBadValue, std::string(key) + ".dt",
+                                           "expected d (double) or f (float)"),
+                                dt ? dt : n));
+    const YamlNode* data = n->find("data");
+    if (data == nullptr || data->kind != YamlNode::Kind::kSeq)
+      return unexpected(at_line(make_error(path, ConfigErrc::kWrongType, std::string(key) + ".data",
+                                           "expected a [ ] list of numbers"),
+                                data ? data : n));
+    const std::size_t count = static_cast<std::size_t>(rows) * static_cast<std::size_t>(cols);
+    if (data->items.size() != count)
+      return unexpected(at_line(make_error(path, ConfigErrc::kBadValue, std::string(key) + ".data",
+                                           "expected " + std::to_string(count) + " numbers, found " +
+                                               std::to_string(data->items.size())),
+                                data));
+    cv::Mat read(straight ? rows : cols, straight ? cols : rows, CV_64F);
+    for (std::size_t i = 0; i < count; ++i) {
+      const auto x = data->items[i].as_real();
+      if (!x)
+        return unexpected(at_line(make_error(path, ConfigErrc::kWrongType, std::string(key) + ".data",
+                                             "item " + std::to_string(i + 1) + " is not a number"),
+                                  &data->items[i]));
+      // dt: f stores floats: read as OpenCV does (the value rounded to float, then widened).
+      read.at<double>(static_cast<int>(i)) = dt->text == "f" ? static_cast<double>(static_cast<float>(*x)) : *x;
+    }
+    m = straight ? read : cv::Mat(read.t());
+    if (!all_finite(m))
+      return unexpected(at_line(make_error(path, ConfigErrc::kBadValue, key, "contains NaN or Inf"), data));
     return {};
   };
+
+  static constexpr std::string_view kKeys[] = {"model", "image_width", "image_height", "camera_matrix",
+                                               "distortion_coefficients", "max_incidence_deg", "T_robot_camera"};
+  for (std::size_t i = 0; i < root.names.size(); ++i) {
+    const std::string& k = root.names[i];
+    if (std::find(std::begin(kKeys), std::end(kKeys), k) == std::end(kKeys))
+      return unexpected(
+          at_line(make_error(path, ConfigErrc::kUnknownKey, k, "unknown key in a camera calibration"), &root.items[i]));
+  }
 
   vision::Kb4Params<double> p;
   if (auto r = read_int("image_width", p.width); !r) return unexpected(r.error());
@@ -113,11 +156,10 @@ Expected<LoadedCamera, ConfigError> load_impl(cv::FileStorage& fs, const std::st
   for (int i = 0; i < 4; ++i) p.k[static_cast<std::size_t>(i)] = D.at<double>(i, 0);
 
   double max_deg = 90.0;
-  if (const cv::FileNode n = fs["max_incidence_deg"]; !n.empty()) {
-    if (!n.isReal() && !n.isInt()) {
-      return unexpected(make_error(path, ConfigErrc::kWrongType, "max_incidence_deg", "expected a number"));
-    }
-    max_deg = static_cast<double>(n);
+  if (const YamlNode* n = root.find("max_incidence_deg")) {
+    const auto v = n->as_real();
+    if (!v) return unexpected(at_line(make_error(path, ConfigErrc::kWrongType, "max_incidence_deg", "expected a number"), n));
+    max_deg = *v;
     if (!(max_deg > 0.0 && max_deg < 120.0)) {
       return unexpected(make_error(path, ConfigErrc::kOutOfRange, "max_incidence_deg", "must be in (0, 120)"));
     }
@@ -133,7 +175,7 @@ Expected<LoadedCamera, ConfigError> load_impl(cv::FileStorage& fs, const std::st
   }
   out.calibration.model = camera;
 
-  if (const cv::FileNode n = fs["T_robot_camera"]; !n.empty()) {
+  if (root.find("T_robot_camera") != nullptr) {
     cv::Mat T;
     if (auto r = read_mat("T_robot_camera", 4, 4, T, false); !r) return unexpected(r.error());
     Eigen::Matrix4d m;
@@ -179,39 +221,48 @@ const char* filestorage_text_problem(std::string_view text) noexcept {
   return nullptr;
 }
 
+namespace {
+
+Expected<LoadedCamera, ConfigError> parse_text(std::string_view text, const std::string& name, PoseRequirement pose) {
+  const auto first = text.find_first_not_of(" \t\r\n");
+  if (first != std::string_view::npos && (text[first] == '<' || text[first] == '{'))
+    return unexpected(make_error(name, ConfigErrc::kSyntax, "",
+                                 "only OpenCV YAML calibration files are read (this looks like XML or JSON; OpenCV's "
+                                 "parser is not given untrusted text, docs/reliability.md)"));
+  auto doc = parse_strict_yaml(text);
+  if (!doc) {
+    ConfigError e = make_error(name, ConfigErrc::kSyntax, "", doc.error().message);
+    e.line = doc.error().line;
+    return unexpected(std::move(e));
+  }
+  return load_impl(*doc, name, pose);
+}
+
+}  // namespace
+
 Expected<LoadedCamera, ConfigError> load_camera_yaml(const std::string& path, PoseRequirement pose) {
-  {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) return unexpected(make_error(path, ConfigErrc::kFileUnreadable, "", "cannot open file"));
-    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    if (const char* why = filestorage_text_problem(text)) return unexpected(make_error(path, ConfigErrc::kSyntax, "", why));
-  }
-  try {
-    cv::FileStorage fs(path, cv::FileStorage::READ);
-    return load_impl(fs, path, pose);
-  } catch (const std::exception& e) {  // cv::Exception and whatever else the parser throws
-    return unexpected(make_error(path, ConfigErrc::kSyntax, "", std::string("not a readable FileStorage file: ") +
-                                                                     e.what()));
-  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return unexpected(make_error(path, ConfigErrc::kFileUnreadable, "", "cannot open file"));
+  // Read at most one byte past the reader's limit: a huge file is refused without reading it all.
+  const std::size_t limit = YamlLimits{}.max_bytes;
+  std::string text(limit + 1, '\0');
+  in.read(text.data(), static_cast<std::streamsize>(text.size()));
+  text.resize(static_cast<std::size_t>(in.gcount()));
+  if (in.bad()) return unexpected(make_error(path, ConfigErrc::kFileUnreadable, "", "read error"));
+  return parse_text(text, path, pose);
 }
 
 Expected<LoadedCamera, ConfigError> parse_camera_yaml(const std::string& text, const std::string& name,
                                                       PoseRequirement pose) {
   if (text.empty()) return unexpected(make_error(name, ConfigErrc::kSyntax, "", "empty calibration text"));
-  if (const char* why = filestorage_text_problem(text)) return unexpected(make_error(name, ConfigErrc::kSyntax, "", why));
-  try {
-    cv::FileStorage fs(text, cv::FileStorage::READ | cv::FileStorage::MEMORY);
-    return load_impl(fs, name, pose);
-  } catch (const std::exception& e) {
-    return unexpected(make_error(name, ConfigErrc::kSyntax, "", std::string("not a readable FileStorage text: ") +
-                                                                     e.what()));
-  }
+  return parse_text(text, name, pose);
 }
 
 Expected<void, ConfigError> save_camera_yaml(const std::string& path, const vision::CameraCalibration& calibration,
                                              bool with_pose) {
   try {
-    cv::FileStorage fs(path, cv::FileStorage::WRITE);
+    // Always YAML, whatever the file name says: YAML is the only calibration format the loader reads.
+    cv::FileStorage fs(path, cv::FileStorage::WRITE | cv::FileStorage::FORMAT_YAML);
     if (!fs.isOpened()) {
       return unexpected(make_error(path, ConfigErrc::kFileUnreadable, "", "cannot open file for writing"));
     }

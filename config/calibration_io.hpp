@@ -1,4 +1,4 @@
-// Camera calibration files in OpenCV FileStorage YAML (or XML), the format safetyd writes and reads natively:
+// Camera calibration files in OpenCV FileStorage YAML, the format safetyd writes and reads natively:
 //
 //   model: "kannala_brandt4"            (optional; "equidistant" is accepted as the same model)
 //   image_width: 640
@@ -8,7 +8,9 @@
 //   max_incidence_deg: 92.5             (optional, default 90: the model is not trusted past what was declared)
 //   T_robot_camera: !!opencv-matrix 4x4 (optional in intrinsic-only files; required where a pose is needed)
 //
-// cv::FileStorage exceptions stop here; every error names the file and the key.
+// Reading uses our strict reader (config/strict_yaml.hpp), not cv::FileStorage (untrusted text; see
+// docs/reliability.md); XML and JSON are refused. Unknown keys are errors. Every error names the file, the line
+// where there is one, and the key.
 #pragma once
 
 #include <string>
@@ -30,11 +32,11 @@ enum class PoseRequirement { kOptional, kRequired };
 
 [[nodiscard]] Expected<LoadedCamera, ConfigError> load_camera_yaml(const std::string& path,
                                                                    PoseRequirement pose = PoseRequirement::kOptional);
-// The same from text in memory (OpenCV YAML, XML or JSON); `name` stands for the file in messages.
+// The same from text in memory; `name` stands for the file in messages.
 [[nodiscard]] Expected<LoadedCamera, ConfigError> parse_camera_yaml(const std::string& text, const std::string& name,
                                                                     PoseRequirement pose = PoseRequirement::kOptional);
 
-// Writes the file (overwriting). `with_pose` false writes intrinsics only.
+// Writes the file in YAML whatever its extension (overwriting). `with_pose` false writes intrinsics only.
 [[nodiscard]] Expected<void, ConfigError> save_camera_yaml(const std::string& path,
                                                            const vision::CameraCalibration& calibration,
                                                            bool with_pose = true);

@@ -48,7 +48,7 @@ std::string good_body() {
          "distortion_coefficients: !!opencv-matrix\n  rows: 1\n  cols: 4\n  dt: d\n  data: [-0.01, 0.002, 0., 0.]\n";
 }
 
-TEST_F(CalibrationIo, RoundTripYamlAndXml) {
+TEST_F(CalibrationIo, RoundTripWritesYamlWhateverTheFileName) {
   for (const char* name : {"cam.yaml", "cam.xml"}) {
     const auto c = sample();
     ASSERT_TRUE(save_camera_yaml(path(name), c).has_value());
@@ -110,6 +110,35 @@ TEST_F(CalibrationIo, BadFilesNameTheKey) {
     EXPECT_EQ(r.error().key, c.key) << c.what;
     EXPECT_EQ(r.error().file, path("bad.yaml")) << c.what;
   }
+}
+
+TEST_F(CalibrationIo, XmlJsonAndUnknownKeysAreRefusedWithFileAndLine) {
+  // OpenCV's XML and JSON parsers are not given untrusted text (docs/reliability.md): refused before parsing.
+  write("cam.xml", "<?xml version=\"1.0\"?>\n<opencv_storage>\n<image_width>640</image_width>\n</opencv_storage>\n");
+  auto xml = load_camera_yaml(path("cam.xml"));
+  ASSERT_FALSE(xml);
+  EXPECT_EQ(xml.error().code, ConfigErrc::kSyntax);
+  EXPECT_NE(xml.error().message.find("only OpenCV YAML"), std::string::npos) << xml.error().to_string();
+  write("cam.json", "{ \"image_width\": 640 }\n");
+  EXPECT_FALSE(load_camera_yaml(path("cam.json")));
+
+  // A misspelt key is an error, not an ignored line: line 3 = after the two header lines.
+  write("typo.yaml", header() + "image_widht: 640\n" + good_body());
+  auto typo = load_camera_yaml(path("typo.yaml"));
+  ASSERT_FALSE(typo);
+  EXPECT_EQ(typo.error().code, ConfigErrc::kUnknownKey);
+  EXPECT_EQ(typo.error().key, "image_widht");
+  EXPECT_EQ(typo.error().line, 3);
+  EXPECT_NE(typo.error().to_string().find(path("typo.yaml") + ":3:"), std::string::npos) << typo.error().to_string();
+
+  // Wrong number of data items names the matrix's data line.
+  write("short.yaml", header() + "image_width: 640\nimage_height: 480\n"
+                      "camera_matrix: !!opencv-matrix\n  rows: 3\n  cols: 3\n  dt: d\n  data: [150., 0., 320.]\n");
+  auto shrt = load_camera_yaml(path("short.yaml"));
+  ASSERT_FALSE(shrt);
+  EXPECT_EQ(shrt.error().key, "camera_matrix.data");
+  EXPECT_EQ(shrt.error().line, 9);
+  EXPECT_NE(shrt.error().message.find("expected 9 numbers, found 3"), std::string::npos) << shrt.error().message;
 }
 
 TEST_F(CalibrationIo, GarbageAndMissingFiles) {
