@@ -163,6 +163,13 @@ LinkErrc GroupValidator::poll(MonoTime now) noexcept {
   if (!sct_expired_ && now - reference > config_.sct) {
     sct_expired_ = true;
     fail(LinkErrc::kSctTimeout);
+    // The stream is lost: its counters are no reference for what comes next. A restarted producer (safetyd or
+    // the arm controller restarted) begins a new sequence anywhere; judged against the old counter, half of all
+    // restarts would read "counter_backwards" for up to 128 transmissions. The next valid transmission starts a
+    // new sequence, and the link is healthy again only after `resync_groups` consecutive valid groups of it
+    // (a resynchronisation after loss of the connection, as PROFIsafe and E2E state machines do). While the
+    // stream is alive, a repeated or backwards counter is still an error.
+    for (MemberState& m : member_) m.has_counter = false;
     // A timeout is what changes the consumer's output; report it ahead of a simultaneous SRVT expiry.
     first = LinkErrc::kSctTimeout;
   }

@@ -63,10 +63,15 @@ class Rig {
       : config_(cfg),
         mon_tx_(*mon_, cfg.protocol, can::Group::kCommand, clock_),
         arm_tx_(*arm_, cfg.protocol, can::Group::kArmStatus, clock_),
-        output_(mon_tx_, cfg.protocol, monitor_checksum, clock_),
+        monitor_checksum_(monitor_checksum),
         monitor_rx_(cfg.protocol, clock_.now()),
         timeline_(clock_.now(), nullptr, true),
-        controller_(cfg, *arm_, arm_tx_, timeline_, clock_.now(), &arm_tx_) {}
+        controller_(cfg, *arm_, arm_tx_, timeline_, clock_.now(), &arm_tx_) {
+    restart_monitor();
+  }
+
+  // A new monitor process: a fresh producer whose counter starts at 0.
+  void restart_monitor() { output_.emplace(mon_tx_, config_.protocol, monitor_checksum_, clock_); }
 
   static ArmControllerConfig make_config() {
     ArmControllerConfig c;
@@ -87,7 +92,7 @@ class Rig {
         dec.speed_percent = speed;
         dec.cause = *state == SafetyState::kRun ? safety::Cause::kNone : safety::Cause::kProtectiveField;
         dec.made_at = now;
-        if (output_.due(dec, now)) (void)output_.publish(dec);
+        if (output_->due(dec, now)) (void)output_->publish(dec);
       }
       controller_.step(now);
       for (;;) {
@@ -116,7 +121,8 @@ class Rig {
   ArmControllerConfig config_;
   FaultInjectingTransport mon_tx_;
   FaultInjectingTransport arm_tx_;
-  can::CanStopOutput output_;
+  std::uint32_t monitor_checksum_;
+  std::optional<can::CanStopOutput> output_;
   can::ArmStatusReceiver monitor_rx_;
   Timeline timeline_;
   ArmController controller_;
@@ -321,6 +327,39 @@ TEST(ArmSim, RestartAfterALinkErrorCanRequireAStopCommandFirst) {
   rig.run(100ms, SafetyState::kStop);
   rig.run(500ms, SafetyState::kRun);
   EXPECT_EQ(rig.controller_.state(), safety::ArmState::kRunning);
+}
+
+// A restarted monitor (safetyd restarted by systemd) starts its counter at 0, wherever the old process left off.
+// The stream was lost (SCT), so the old counter is no reference for the new one: after the new process's STOP the
+// arm must accept its RUN once `resync` valid groups arrived, for any counter the old process ended on. (Before
+// this, an old counter 1..128 ahead made every new transmission "counter_backwards" until the new counter caught
+// up: up to 128 cycles in STOP, 5 s at the HIL's 40 ms.)
+TEST(ArmSim, AcceptsARestartedMonitorWhoseCounterStartsAgain) {
+  for (const auto run_for : {20ms, 500ms, 1300ms, 2540ms, 2600ms, 5100ms}) {  // old counters 1..255, both halves
+    Rig rig;
+    rig.run(run_for, SafetyState::kRun);
+    rig.run(1s, std::nullopt);  // the old process is gone: SCT expires, the arm stops
+    ASSERT_EQ(rig.controller_.state(), safety::ArmState::kStopped) << run_for.count();
+    rig.restart_monitor();
+    rig.run(100ms, SafetyState::kStop);  // the new process's start-up STOP
+    const std::size_t errors_before = rig.ev("link_error").size();
+    rig.run(300ms, SafetyState::kRun);
+    EXPECT_EQ(rig.controller_.state(), safety::ArmState::kRunning) << "old counter after " << run_for.count() << " ms";
+    EXPECT_TRUE(rig.controller_.receiver().healthy());
+    EXPECT_EQ(rig.ev("link_error").size(), errors_before) << run_for.count();  // the new stream is clean
+  }
+}
+
+// Forgetting the counter after an outage must not let an old transmission through while the stream is alive: a
+// repeated or backwards counter within SCT is still an error.
+TEST(ArmSim, WithinSctAnOldCounterIsStillRejected) {
+  Rig rig;
+  rig.run(500ms, SafetyState::kRun);
+  rig.restart_monitor();  // a second sender starting at 0 while the first one's stream is alive
+  rig.run(100ms, SafetyState::kRun);
+  const auto codes = rig.link_error_codes();
+  ASSERT_FALSE(codes.empty());
+  EXPECT_EQ(codes.front(), "counter_backwards");
 }
 
 TEST(ArmSim, WithoutHardwiredPowerTheArmStopsWhateverTheBusSays) {

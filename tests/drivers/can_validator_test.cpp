@@ -144,6 +144,29 @@ TEST_F(CommandConsumer, LossOfTheStreamIsCaughtBySct) {
   EXPECT_EQ(receiver_.poll(last + config_.sct + 30ms), LinkErrc::kNone);  // reported once per outage
 }
 
+// After the stream was lost (SCT), a producer that restarted begins a new counter sequence anywhere, here one
+// that would read as "backwards" against the old one: it is a new reference, and the link is trusted again after
+// resync_groups clean groups of it, exactly as at start-up (NominalStreamIsHealthyAfterResyncAndStaysSo).
+TEST_F(CommandConsumer, AfterLossOfTheStreamANewCounterSequenceResyncs) {
+  establish(100);  // the old producer's counter ended at 99
+  now_ += config_.sct + 10ms;
+  EXPECT_EQ(receiver_.poll(now_), LinkErrc::kSctTimeout);
+  cycle_start_ = now_;
+  EXPECT_EQ(cycle(0), LinkErrc::kNone);  // the restarted producer's first transmission: 0 - 99 is "backwards"
+  expect_stop_output();                  // one group is not enough
+  EXPECT_EQ(cycle(1), LinkErrc::kNone);
+  EXPECT_TRUE(receiver_.healthy());
+  EXPECT_EQ(receiver_.effective().command, SafetyState::kRun);
+  EXPECT_EQ(receiver_.validator().error_count(LinkErrc::kCounterBackwards), 0U);
+}
+
+// While the stream is alive the counter reference holds: a sequence starting again at 0 is an error.
+TEST_F(CommandConsumer, WithinSctACounterStartingAgainIsBackwards) {
+  establish(100);
+  EXPECT_EQ(cycle(0), LinkErrc::kCounterBackwards);
+  expect_stop_output();
+}
+
 TEST_F(CommandConsumer, NoLinkAtAllIsCaughtBySctFromStart) {
   EXPECT_EQ(receiver_.poll(start_ + config_.sct + 1ms), LinkErrc::kSctTimeout);
   expect_stop_output();

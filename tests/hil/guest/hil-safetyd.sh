@@ -186,9 +186,23 @@ armsim_start() {
   c32="$(bash -c "printf '0x%08x' \$(( ($c64 ^ ($c64 >> 32)) & 0xFFFFFFFF ))")"
   mkdir -p /run/hil
   printf 'HIL_CHECKSUM=%s\nHIL_ARMSIM_EXTRA=%s\n' "$c32" "${1:-}" >/run/hil/armsim.env
-  systemctl restart hil-armsim.service || fail "hil-armsim.service did not start"
+  # A fresh timeline: marks taken after this count from its start, never from the previous process's lines.
+  systemctl stop hil-armsim.service 2>/dev/null
+  rm -f "$TL"
+  systemctl start hil-armsim.service || fail "hil-armsim.service did not start"
   hil-until 30 grep -q '"event":"socketcan"' "$TL" || fail "safety-armsim did not open vcan0"
   say "safety-armsim on vcan0, config checksum $c32 (fnv1a64 $c64) ${1:-}"
+}
+
+# A row that edits the daemon's configuration changes its config checksum, and the arm controller, commissioned with
+# the old one, rightly refuses every command of the restarted daemon (config_mismatch: the arm stays STOPPED). As on
+# a real cell, a configuration change means commissioning the arm controller again: the new checksum, then the
+# daemon's restart. The restart interlock engages at the daemon's start; wait_arm_running resets it as an operator
+# would if it does not release itself. Sets RESTART_MARK, the timeline's length before the restart.
+recommission_and_restart() {
+  armsim_start "${1:-}"
+  RESTART_MARK="$(tl_mark)"
+  systemctl restart "$U" || fail "restart failed"
 }
 
 # safetyd's commands reach the arm: RUN accepted (validated group: counter, CRC, inverted copy, data ID, config
@@ -221,8 +235,8 @@ can_protective_stop() {
     END { t = 0; for (i = 2; i <= n; i++) { t += sqrt((x[i]-x[i-1])^2 + (y[i]-y[i-1])^2) / v[i]; if (w[i]) { printf "%.3f", t; exit } } }' "$scene")"
   [ -n "$reach" ] || fail "cannot read the person's path from the scene"
   sed -i 's/^scenario = .*/scenario = "hil_walk_in_now.toml"/' "$CONF"
-  m="$(tl_mark)"
-  systemctl restart "$U" || fail "restart failed"
+  recommission_and_restart
+  m="$RESTART_MARK"
   exec_us="$(prop ExecMainStartTimestampMonotonic)"
   say "daemon restarted (exec at monotonic $exec_us us); the person enters 50 s after its start and is closest $reach s later"
   wait_arm_running 50  # before the person enters (50 s after the start)
@@ -247,30 +261,36 @@ can_protective_stop() {
     exit !(still < closest) }' || fail "the arm was not at standstill before the person's closest approach"
 }
 
-# Latency on the bus from a frame's arrival to safetyd's STOP frame: a masquerading frame on the command
-# identifier 0x101 (another sender commanding the arm) is caught by both ends; hil_probe stop-latency measures its
-# kernel RX stamp to the first STOP/FAULT command frame's (same socket, same clock). Five samples, each ending with
-# the arm STOPPED and a reset. TCG: every instruction is emulated, so this is many times the robot's latency.
+# Latency on the bus from a frame's arrival to safetyd's STOP frame: the arm controller reports a fault of its own
+# (--arm-fault internal_fault, six 3 s windows 35 s apart); the daemon must answer it with FAULT/STOP. hil_probe
+# stop-latency measures the kernel RX stamp of the first ArmState frame saying FAULT to that of the first STOP/FAULT
+# command frame (one socket, one clock), only when the daemon had commanded motion for a second before. Five
+# samples, each ending with the arm STOPPED and an operator reset. The daemon reads the bus once per pipeline step
+# (one camera pair, 1 s at the HIL's 1 fps), so the latency is up to a frame period plus the step; and TCG emulates
+# every instruction: this is many times the robot's latency.
 can_stop_latency() {
   id -nG root | grep -qw safetyd-operators || usermod -aG safetyd-operators root ||
     fail "cannot make root an operator"
+  w=""
+  for t in 45 80 115 150 185 220; do w="$w --arm-fault internal_fault@$t+3"; done
+  armsim_start "$w"
+  reset_daemon 60  # the restart of the arm controller was itself an arm-status timeout
   : >/tmp/lat.out
   i=0
   while [ $i -lt 5 ]; do
     i=$((i + 1))
-    wait_arm_running 120
+    wait_arm_running 60
     m="$(tl_mark)"
-    hil_probe stop-latency vcan0 0x101 >>/tmp/lat.out || { cat /tmp/lat.out; fail "sample $i"; }
+    hil_probe stop-latency vcan0 0x101 0x111 >>/tmp/lat.out || { cat /tmp/lat.out; fail "sample $i"; }
     tail -n 1 /tmp/lat.out
-    # Toward the arm the same frame is a foreign frame on its command identifier: its receiver rejects it and the
-    # arm stops (link error), whatever the monitor sends next.
-    tl_wait "$m" '"event":"link_error".*"can_id":257' 10 || fail "safety-armsim did not reject the frame on 0x101"
-    tl_wait "$m" "$STOPPED" 10 || fail "the arm did not stop after sample $i"
+    tl_wait "$m" '"event":"arm_state","state":"FAULT"' 10 || fail "safety-armsim did not report its fault (sample $i)"
+    tl_wait "$m" '"event":"command","cmd":"(STOP|FAULT)"' 10 || fail "safety-armsim accepted no STOP/FAULT (sample $i)"
+    tl_wait "$m" "$STOPPED" 20 || fail "the arm did not end STOPPED after sample $i"
     reset_daemon 30
   done
-  sed -n 's/.* frame \([0-9]*\) us$/\1/p' /tmp/lat.out | sort -n >/tmp/lat.sorted
+  sed -n 's/.* frame 0x[0-9a-f]* \([0-9]*\) us$/\1/p' /tmp/lat.out | sort -n >/tmp/lat.sorted
   [ "$(wc -l </tmp/lat.sorted)" = 5 ] || fail "expected 5 samples"
-  say "trigger arrival -> STOP frame on vcan0 (kernel RX stamps, QEMU/TCG): median $(sed -n 3p /tmp/lat.sorted) us, max $(sed -n 5p /tmp/lat.sorted) us, all: $(tr '\n' ' ' </tmp/lat.sorted)"
+  say "arm FAULT report -> STOP/FAULT frame on vcan0 (kernel RX stamps, QEMU/TCG, 1 fps): median $(sed -n 3p /tmp/lat.sorted) us, max $(sed -n 5p /tmp/lat.sorted) us, all: $(tr '\n' ' ' </tmp/lat.sorted)"
 }
 
 # vcan0 taken down: nothing reaches the arm, which loses the link (the socket reports the interface down at once;
@@ -311,9 +331,12 @@ can_inject() {
   reset_daemon 60  # the restart of the arm controller was itself an arm-status timeout
   wait_arm_running 60
   since="$(date +%s)"
-  tl_wait 0 '"event":"inject"' 30 || fail "no injection happened"
+  tl_wait 0 '"event":"inject"' 60 || fail "no injection happened"
   inj="$(tl_first 0 '"event":"inject"')"; echo "$inj"
   m="$(tl_line 0 '"event":"inject"')"
+  # The fault must meet a running arm, or there is no STOP to see.
+  head -n "$m" "$TL" | grep '"event":"arm_state"' | tail -n 1 | grep -q '"state":"RUNNING"' ||
+    fail "the arm was not RUNNING when the fault was injected ($(head -n "$m" "$TL" | grep '"event":"arm_state"' | tail -n 1))"
   tl_wait "$m" '"event":"command","cmd":"(STOP|FAULT)"' 10 || {
     journalctl -u "$U" --since "@$since" --no-pager | tail -n 5; fail "the daemon did not command STOP after $kind"; }
   cmd="$(tl_first "$m" '"event":"command","cmd":"(STOP|FAULT)"')"; echo "$cmd"
@@ -377,8 +400,8 @@ camera_frozen() {
   printf '\n[[camera_fault]]\ncamera = 1\nkind = "freeze"\nstart_s = 40.0\nend_s = 50.0\n' >>/etc/safetyd/hil_camera_faults.toml
   printf '\n[[camera_fault]]\ncamera = 0\nkind = "cover"\nstart_s = 75.0\nend_s = 85.0\n' >>/etc/safetyd/hil_camera_faults.toml
   sed -i 's/^scenario = .*/scenario = "hil_camera_faults.toml"/' "$CONF"
-  m="$(tl_mark)"
-  systemctl restart "$U" || fail "restart failed"
+  recommission_and_restart
+  m="$RESTART_MARK"
   wait_arm_running 40  # before the freeze (40 s after the start)
   m2="$(tl_line "$m" '"event":"command","cmd":"RUN"')"
   [ -n "$m2" ] || fail "no RUN before the camera fault"

@@ -8,9 +8,9 @@
 //   hil_probe gpio OUT_LINE IN_LINE EDGE_LINE gpio-sim lines found by name: output, input, edge events
 //   hil_probe result PASS|FAIL               print "RESULT: X" on the console, drain it, exit QEMU via port 0xf4
 //   hil_probe notify-then-stall              as a Type=notify main process: READY=1, then never pet the watchdog
-//   hil_probe stop-latency IFACE CMD_ID      with a monitor commanding RUN/SLOW on CMD_ID: puts one masquerading
-//                                            frame on CMD_ID and measures, with kernel RX timestamps, its arrival
-//                                            to the first STOP/FAULT command frame after it
+//   hil_probe stop-latency IFACE CMD_ID ARM_ID  with a monitor commanding RUN/SLOW on CMD_ID: waits for the arm
+//                                            controller's FAULT report on ARM_ID and measures, with kernel RX
+//                                            timestamps, its arrival to the first STOP/FAULT command frame after it
 //
 // Statically linked (libgpiod.a) so it runs in a bare busybox initramfs. Exit status 0 = check passed.
 
@@ -339,62 +339,66 @@ int usage() {
 // SafetyCommand byte 3 bits 0-1 (docs/protocol.md): 0 RUN, 1 SLOW, 2 STOP, 3 FAULT.
 int command_state(const can_frame& f) { return f.len >= 4 ? (f.data[3] & 0x3) : -1; }
 
-// The latency the monitor's STOP path has on the bus: one frame on the monitor's own command identifier from
-// another sender (a masquerade: the monitor hears it, since SocketCAN never loops its own frames back to it) to the
-// first command frame saying STOP or FAULT. Both times are kernel software RX stamps of one listening socket, so
-// both ends are measured by the same clock at the same place in the stack.
-bool stop_latency(const char* iface, const char* id_text) {
+// ArmState byte 3 bits 0-2 (docs/protocol.md): 0 RUNNING .. 3 STOPPED, 4 FAULT.
+int arm_state(const can_frame& f) { return f.len >= 4 ? (f.data[3] & 0x7) : -1; }
+
+bool parse_id(const char* text, canid_t& id) {
   char* end = nullptr;
-  const unsigned long id = std::strtoul(id_text, &end, 0);
-  if (end == id_text || *end != '\0' || id == 0 || id > CAN_SFF_MASK) return fail("bad CMD_ID");
+  const unsigned long v = std::strtoul(text, &end, 0);
+  if (end == text || *end != '\0' || v == 0 || v > CAN_SFF_MASK) return false;
+  id = static_cast<canid_t>(v);
+  return true;
+}
+
+// The latency of the monitor's STOP path on the bus: from the arrival of the first arm-status frame that reports
+// the arm controller in FAULT (ArmState on ARM_ID, sent by the arm controller when a fault is injected into it) to
+// the first command frame on CMD_ID saying STOP or FAULT. The monitor must react to that report (the arm's own
+// fault is a FAULT cause), so the interval is its whole reaction: reading the bus, validating the group, the next
+// monitor step and the send. Both times are kernel software RX stamps of one listening socket: the same clock at the
+// same place in the stack. A trigger counts only after the monitor commanded RUN/SLOW for a second (there must be a
+// STOP to measure); earlier fault reports are skipped and the next one is waited for.
+bool stop_latency(const char* iface, const char* cmd_text, const char* arm_text) {
+  canid_t cmd_id = 0;
+  canid_t arm_id = 0;
+  if (!parse_id(cmd_text, cmd_id) || !parse_id(arm_text, arm_id)) return fail("bad CMD_ID or ARM_ID");
   Fd rx = open_can(iface);
-  Fd tx = open_can(iface);
-  if (!rx.ok() || !tx.ok()) return false;
-  const can_filter filter{static_cast<canid_t>(id), CAN_SFF_MASK};
-  if (::setsockopt(rx.get(), SOL_CAN_RAW, CAN_RAW_FILTER, &filter, sizeof filter) < 0)
+  if (!rx.ok()) return false;
+  const std::array<can_filter, 2> filters{can_filter{cmd_id, CAN_SFF_MASK}, can_filter{arm_id, CAN_SFF_MASK}};
+  if (::setsockopt(rx.get(), SOL_CAN_RAW, CAN_RAW_FILTER, filters.data(), sizeof filters) < 0)
     return fail_errno("CAN_RAW_FILTER");
 
-  // The monitor must have been commanding motion for a second (the arm has taken the command), or there is no STOP
-  // to measure.
-  const std::int64_t give_up = realtime_ns() + 60'000'000'000;
+  const std::int64_t give_up = realtime_ns() + 120'000'000'000;
   std::int64_t moving_since = 0;
-  for (;;) {
-    if (realtime_ns() > give_up) return fail("no RUN/SLOW command frames for 1 s within 60 s");
-    const auto got = receive(rx.get(), 60'000);
-    if (!got) return false;
-    const int st = command_state(got->frame);
-    if (st != 0 && st != 1) {
-      moving_since = 0;
-      continue;
-    }
-    if (moving_since == 0) moving_since = got->stamp_ns;
-    if (got->stamp_ns - moving_since >= 1'000'000'000) break;
-  }
-  can_frame trigger{};
-  trigger.can_id = static_cast<canid_t>(id);
-  trigger.len = 8;
-  for (std::uint8_t i = 0; i < 8; ++i) trigger.data[i] = static_cast<std::uint8_t>(0xC0U + i);  // bad CRC/data ID
-  if (::write(tx.get(), &trigger, sizeof trigger) != static_cast<ssize_t>(sizeof trigger))
-    return fail_errno("write trigger");
   std::int64_t t_trigger = 0;
-  const std::int64_t deadline = realtime_ns() + 5'000'000'000;
-  while (realtime_ns() < deadline) {
-    const auto got = receive(rx.get(), 5000);
+  while (realtime_ns() < give_up) {
+    const auto got = receive(rx.get(), 10'000);
     if (!got) return false;
     if (got->stamp_ns == 0) return fail("no SCM_TIMESTAMPING on a received frame");
-    if (same_frame(got->frame, trigger)) {
-      t_trigger = got->stamp_ns;
+    const canid_t id = got->frame.can_id & CAN_SFF_MASK;
+    if (t_trigger == 0) {
+      if (id == cmd_id) {
+        const int st = command_state(got->frame);
+        if (st == 0 || st == 1) {
+          if (moving_since == 0) moving_since = got->stamp_ns;
+        } else {
+          moving_since = 0;
+        }
+      } else if (id == arm_id && arm_state(got->frame) == 4) {
+        if (moving_since != 0 && got->stamp_ns - moving_since >= 1'000'000'000) t_trigger = got->stamp_ns;
+      }
       continue;
     }
-    if (t_trigger == 0) continue;  // frames queued before the trigger
+    if (id != cmd_id) continue;
     const int st = command_state(got->frame);
     if (st == 2 || st == 3) {
-      std::printf("hil_probe: stop-latency %s 0x%03lx: trigger arrival -> %s frame %lld us\n", iface, id,
-                  st == 2 ? "STOP" : "FAULT", static_cast<long long>((got->stamp_ns - t_trigger) / 1000));
+      std::printf("hil_probe: stop-latency %s: arm FAULT report 0x%03x -> %s frame 0x%03x %lld us\n", iface,
+                  static_cast<unsigned>(arm_id), st == 2 ? "STOP" : "FAULT", static_cast<unsigned>(cmd_id),
+                  static_cast<long long>((got->stamp_ns - t_trigger) / 1000));
       return true;
     }
+    if (got->stamp_ns - t_trigger > 10'000'000'000) return fail("no STOP/FAULT frame within 10 s of the trigger");
   }
-  return fail(t_trigger == 0 ? "the trigger frame was not seen on the bus" : "no STOP/FAULT frame within 5 s");
+  return fail(t_trigger == 0 ? "no arm FAULT report after 1 s of RUN/SLOW within 120 s" : "gave up");
 }
 
 int main(int argc, char** argv) {
@@ -405,6 +409,6 @@ int main(int argc, char** argv) {
   if (cmd == "gpio" && args.size() == 5) return check_gpio(args[2], args[3], args[4]) ? 0 : 1;
   if (cmd == "result" && args.size() == 3) report_result(std::string_view(args[2]) == "PASS");
   if (cmd == "notify-then-stall" && args.size() == 2) return notify_then_stall() ? 0 : 1;
-  if (cmd == "stop-latency" && args.size() == 4) return stop_latency(args[2], args[3]) ? 0 : 1;
+  if (cmd == "stop-latency" && args.size() == 5) return stop_latency(args[2], args[3], args[4]) ? 0 : 1;
   return usage();
 }
