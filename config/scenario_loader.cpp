@@ -272,8 +272,11 @@ Expected<sim::ScenarioSpec, ConfigError> read(const toml::table& table, const st
   for (auto& f : root.table_array("camera_fault", 16)) {
     sim::CameraFaultSpec cf;
     cf.camera = static_cast<int>(f.integer("camera", "", std::nullopt, {0, 1}));
-    cf.kind = f.string("kind", std::nullopt, {"cover", "freeze"}) == "cover" ? sim::CameraFault::kCover
-                                                                             : sim::CameraFault::kFreeze;
+    const std::string kind = f.string("kind", std::nullopt, {"cover", "freeze", "stop", "hang"});
+    cf.kind = kind == "cover"    ? sim::CameraFault::kCover
+              : kind == "freeze" ? sim::CameraFault::kFreeze
+              : kind == "stop"   ? sim::CameraFault::kStop
+                                 : sim::CameraFault::kHang;
     cf.start_s = f.number("start_s", "s", std::nullopt, {0.0, 1e5});
     cf.end_s = f.number("end_s", "s", std::nullopt, {0.0, 1e5});
     if (!(cf.end_s > cf.start_s)) f.fail("end_s", ConfigErrc::kCrossField, "end_s must be after start_s");

@@ -137,7 +137,11 @@ struct PersonSpec {
   ClothingPattern pattern = ClothingPattern::kPlain;
 };
 
-enum class CameraFault { kCover, kFreeze };
+// kStop: the camera delivers no frames at all during the window (a dead driver or cable); a stereo source then
+// delivers no pairs. kHang: as kStop, and the driver call that waits for the next frame does not return at its
+// timeout either (a driver stuck in the kernel): the capture stage of the pipeline stalls for the window. Only the
+// simulated source acts on them: they are scenario keys, no daemon setting reaches them.
+enum class CameraFault { kCover, kFreeze, kStop, kHang };
 
 struct CameraFaultSpec {
   int camera = 0;

@@ -918,6 +918,9 @@ struct Simulator::Impl {
       double start = 0;
       truth.camera_covered[static_cast<std::size_t>(cam)] = fault_active(cam, CameraFault::kCover, t, nullptr);
       truth.camera_frozen[static_cast<std::size_t>(cam)] = fault_active(cam, CameraFault::kFreeze, t, &start);
+      truth.camera_hung[static_cast<std::size_t>(cam)] = fault_active(cam, CameraFault::kHang, t, nullptr);
+      truth.camera_stopped[static_cast<std::size_t>(cam)] =
+          fault_active(cam, CameraFault::kStop, t, nullptr) || truth.camera_hung[static_cast<std::size_t>(cam)];
       truth.content_frame[static_cast<std::size_t>(cam)] =
           truth.camera_frozen[static_cast<std::size_t>(cam)] ? std::min(f, frame_at(start)) : f;
       truth.T_robot_camera_true[static_cast<std::size_t>(cam)] =
@@ -1049,9 +1052,15 @@ Expected<Simulator, SimError> Simulator::create(const ScenarioSpec& spec) {
   }
   for (const auto& f : spec.camera_faults) {
     const std::string cam = "cam " + std::to_string(f.camera);
-    const bool cover = f.kind == CameraFault::kCover;
-    m.events.emplace_back(m.frame_at(f.start_s), cam + (cover ? " covered" : " frozen"));
-    m.events.emplace_back(m.frame_at(f.end_s), cam + (cover ? " uncovered" : " unfrozen"));
+    const char* on = f.kind == CameraFault::kCover    ? " covered"
+                     : f.kind == CameraFault::kFreeze ? " frozen"
+                     : f.kind == CameraFault::kStop   ? " stopped"
+                                                      : " driver hung";
+    const char* off = f.kind == CameraFault::kCover    ? " uncovered"
+                      : f.kind == CameraFault::kFreeze ? " unfrozen"
+                                                       : " delivering again";
+    m.events.emplace_back(m.frame_at(f.start_s), cam + on);
+    m.events.emplace_back(m.frame_at(f.end_s), cam + off);
   }
   std::stable_sort(m.events.begin(), m.events.end(),
                    [](const auto& a, const auto& b) { return a.first < b.first; });

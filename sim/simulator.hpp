@@ -55,6 +55,8 @@ struct FrameTruth {
   std::array<double, 7> joint_rad{};  // arm joint angles S1 S2 S3 E1 E2 W1 W2
   std::array<bool, 2> camera_covered{false, false};
   std::array<bool, 2> camera_frozen{false, false};
+  std::array<bool, 2> camera_stopped{false, false};  // kStop or kHang: the camera delivers nothing for this frame
+  std::array<bool, 2> camera_hung{false, false};     // kHang: and the read waiting for it does not time out
   // Frame whose content each camera shows: `frame` normally, the first frozen frame while frozen (a camera
   // source repeats that frame's sequence number).
   std::array<std::int64_t, 2> content_frame{0, 0};

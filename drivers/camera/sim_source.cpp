@@ -8,6 +8,18 @@ SimStereoSource::SimStereoSource(sim::Simulator& simulator, ReplayTiming timing)
 }
 
 Expected<void, CameraErrc> SimStereoSource::read(std::array<CameraFrame, 2>& out) {
+  // A scenario's "stop" camera fault: frames of the window are never delivered, as from a camera that went silent.
+  // Paced, each one still waits for its time (replay_time), so the reader sees the silence in real time and its
+  // own timeout runs; unpaced, the next pair delivered is the first after the window.
+  for (;;) {
+    auto r = read_one(out);
+    if (!r) return r;
+    hanging_.store(truth_.camera_hung[0] || truth_.camera_hung[1], std::memory_order_release);
+    if (!truth_.camera_stopped[0] && !truth_.camera_stopped[1]) return r;
+  }
+}
+
+Expected<void, CameraErrc> SimStereoSource::read_one(std::array<CameraFrame, 2>& out) {
   if (!continue_past_end_ && next_frame_ >= sim_->frame_count()) return unexpected(CameraErrc::kEndOfStream);
   if (timing_.pace && timing_.clock != nullptr) {
     // Live behaviour: a camera delivers the newest frame, it does not queue the ones a slow reader missed. When the
@@ -25,6 +37,7 @@ Expected<void, CameraErrc> SimStereoSource::read(std::array<CameraFrame, 2>& out
   const std::int64_t frame = next_frame_++;
   sim_->render(frame, rendered_, truth_);
   const MonoTime t = replay_time(timing_, static_cast<std::uint64_t>(frame));
+  if (truth_.camera_stopped[0] || truth_.camera_stopped[1]) return {};  // not handed over (read() skips it)
   for (std::size_t i = 0; i < 2; ++i) {
     rendered_[i].image.copyTo(out[i].image);  // no allocation once out[i].image has the size
     out[i].timestamp = t;
@@ -69,9 +82,12 @@ void ThreadedSimStereoSource::run() {
 
 Expected<void, CameraErrc> ThreadedSimStereoSource::read(std::array<CameraFrame, 2>& out) {
   std::unique_lock<std::mutex> lock(m_);
-  if (!cv_.wait_for(lock, timeout_, [this] { return have_pending_ || error_.has_value(); })) {
-    return unexpected(CameraErrc::kTimeout);
+  // A scenario "hang" fault: the wait does not end at its timeout while the simulated driver is stuck, so the
+  // caller's capture stage stalls (what the daemon's watchdog gate must catch), until the first pair after it.
+  while (!cv_.wait_for(lock, timeout_, [this] { return have_pending_ || error_.has_value() || stop_; })) {
+    if (!inner_.hanging()) return unexpected(CameraErrc::kTimeout);
   }
+  if (stop_ && !have_pending_ && !error_.has_value()) return unexpected(CameraErrc::kTimeout);
   if (!have_pending_) return unexpected(*error_);
   std::swap(out, pending_);
   joints_ = pending_joints_;

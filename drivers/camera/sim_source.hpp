@@ -4,6 +4,7 @@
 #pragma once
 
 #include <array>
+#include <atomic>
 #include <condition_variable>
 #include <memory>
 #include <mutex>
@@ -30,8 +31,12 @@ class SimStereoSource final : public StereoSource {
   void set_continue_past_end(bool v) { continue_past_end_ = v; }
   // Paced (live) mode: frames skipped because the reader was late, as a live camera drops them.
   [[nodiscard]] std::uint64_t skipped() const { return skipped_; }
+  // A scenario "hang" camera fault is active (set by read(); safe to read from another thread).
+  [[nodiscard]] bool hanging() const { return hanging_.load(std::memory_order_acquire); }
 
  private:
+  [[nodiscard]] Expected<void, CameraErrc> read_one(std::array<CameraFrame, 2>& out);
+
   sim::Simulator* sim_;
   ReplayTiming timing_;
   std::array<sim::RenderedCamera, 2> rendered_;
@@ -39,6 +44,7 @@ class SimStereoSource final : public StereoSource {
   std::int64_t next_frame_ = 0;
   bool continue_past_end_ = false;
   std::uint64_t skipped_ = 0;
+  std::atomic<bool> hanging_{false};
 };
 
 // The simulator on its own thread, as a camera delivers frames while the pipeline works on the previous pair: the

@@ -6,6 +6,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <string>
+#include <utility>
 
 #include "config/scenario_loader.hpp"
 
@@ -54,6 +56,19 @@ kind = "freeze"
 start_s = 2
 end_s = 3
 )";
+
+TEST(ScenarioLoader, ReadsEachCameraFaultKind) {
+  const std::pair<const char*, sim::CameraFault> kinds[] = {
+      {"cover", sim::CameraFault::kCover}, {"freeze", sim::CameraFault::kFreeze}, {"stop", sim::CameraFault::kStop}};
+  for (const auto& [name, kind] : kinds) {
+    const std::string text = std::string("version = 1\n[[camera_fault]]\ncamera = 0\nkind = \"") + name +
+                             "\"\nstart_s = 1\nend_s = 2\n";
+    auto s = load_scenario_string(text, "kinds.toml");
+    ASSERT_TRUE(s) << name << ": " << s.error().to_string();
+    ASSERT_EQ(s->camera_faults.size(), 1u);
+    EXPECT_EQ(s->camera_faults[0].kind, kind) << name;
+  }
+}
 
 TEST(ScenarioLoader, ReadsEveryTable) {
   auto s = load_scenario_string(kGood, "good.toml");

@@ -40,6 +40,18 @@
 namespace safetyd::eval {
 namespace {
 
+// The cause each injected camera fault must latch: a stopped (or hung) camera delivers nothing, so its own cause is
+// the camera timeout.
+safety::Cause own_cause(sim::CameraFault k) {
+  switch (k) {
+    case sim::CameraFault::kCover: return safety::Cause::kCoveredLens;
+    case sim::CameraFault::kFreeze: return safety::Cause::kFrozenImage;
+    case sim::CameraFault::kStop: return safety::Cause::kCameraTimeout;
+    case sim::CameraFault::kHang: return safety::Cause::kCameraTimeout;
+  }
+  return safety::Cause::kCameraTimeout;
+}
+
 struct SoakOptions {
   std::string scenario;
   std::string log_dir;
@@ -126,7 +138,7 @@ int run_soak(const SoakOptions& o) {
         for (const auto& cf : spec->camera_faults) {
           if (t_s < cf.start_s || t_s > cf.end_s + o.fault_grace_s) continue;
           const bool cover = cf.kind == sim::CameraFault::kCover;
-          const safety::Cause own = cover ? safety::Cause::kCoveredLens : safety::Cause::kFrozenImage;
+          const safety::Cause own = own_cause(cf.kind);
           const bool own_latched = (r.out.latched_faults & mask_bit(own)) != 0;
           const bool consequence = fs.cause == safety::Cause::kStaleEvidence ||
                                    fs.cause == safety::Cause::kDeadlineMissed ||
@@ -137,8 +149,7 @@ int run_soak(const SoakOptions& o) {
       }
       for (std::size_t k = 0; k < spec->camera_faults.size(); ++k) {
         const auto& cf = spec->camera_faults[k];
-        const safety::Cause own =
-            cf.kind == sim::CameraFault::kCover ? safety::Cause::kCoveredLens : safety::Cause::kFrozenImage;
+        const safety::Cause own = own_cause(cf.kind);
         if (t_s >= cf.start_s && t_s <= cf.end_s + o.fault_grace_s && (r.out.latched_faults & mask_bit(own)) != 0)
           injected_hit[k] = true;
       }

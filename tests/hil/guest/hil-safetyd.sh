@@ -164,10 +164,11 @@ reset_daemon() {
 # Waits until the arm runs again (the daemon commands RUN and the arm follows). A FAULT the daemon latched meanwhile
 # is reset as an operator would (safetyctl reset), and said so: under TCG a step can stall longer than the arm-status
 # timeout when the host is loaded, and the daemon then latches a fault (fail closed, as it must).
-wait_arm_running() {
+wait_arm_running() { try_arm_running "${1:-60}" || fail "the arm is not RUNNING within ${1:-60} s (state $(arm_state_now))"; }
+try_arm_running() {
   end=$(( $(cut -d. -f1 /proc/uptime) + ${1:-60} ))
   until [ "$(arm_state_now)" = RUNNING ]; do
-    [ "$(cut -d. -f1 /proc/uptime)" -lt "$end" ] || fail "the arm is not RUNNING within ${1:-60} s (state $(arm_state_now))"
+    [ "$(cut -d. -f1 /proc/uptime)" -lt "$end" ] || return 1
     if safetyctl reset >/tmp/reset.out 2>&1; then
       say "operator reset accepted; latched before: $(journalctl -u "$U" -n 200 --no-pager | grep -o 'transition state=FAULT cause=[^ ]*' | tail -n 1)"
       echo x >>/tmp/hil-resets
@@ -204,6 +205,63 @@ recommission_and_restart() {
   RESTART_MARK="$(tl_mark)"
   systemctl restart "$U" || fail "restart failed"
 }
+# Puts the daemon on scene $1 (in /etc/safetyd): the config names it, so the arm is commissioned again ($2: extra
+# safety-armsim options) and the daemon restarted; the scene's clock starts with the new process.
+use_scene() {
+  sed -i "s/^scenario = .*/scenario = \"$1\"/" "$CONF"
+  grep -q "^scenario = \"$1\"\$" "$CONF" || fail "config edit did not apply"
+  recommission_and_restart "${2:-}"
+}
+# The HIL scene without its person (they would come 400 s after the daemon's start): for rows that need the arm
+# running for minutes.
+empty_scene() {
+  sed -e 's/^start_s = 400.0$/start_s = 5000.0/' -e 's/^duration_s = 600$/duration_s = 3600/' \
+    /etc/safetyd/hil_walk_in_stop.toml >/etc/safetyd/hil_empty.toml
+  [ "$(grep -c -e '^start_s = 5000.0$' -e '^duration_s = 3600$' /etc/safetyd/hil_empty.toml)" = 2 ] ||
+    fail "empty scene edit did not apply"
+}
+
+# One attempt of a timed scene event: the daemon (re)started on scene $1 ($USE_SCENE_DONE: already started once),
+# the arm RUNNING within $2 s (before the event), then a STOP/FAULT command with a cause matching $3 (ERE on the
+# timeline's "cause":N,) accepted within $4 s. Returns 1 if the daemon was not running when the event came (it had
+# latched another fault before, fail closed, as TCG stalls on a loaded host make it do): the caller may try again
+# with a fresh start. Sets EV_MARK (the RUN line), EV_CMD (the command line), EV_EXEC_US (the daemon's exec time).
+scene_event_attempt() {
+  if [ -z "${USE_SCENE_DONE:-}" ]; then
+    use_scene "$1"; USE_SCENE_DONE=1; m="$RESTART_MARK"
+  else
+    m="$(tl_mark)"; systemctl restart "$U" || fail "restart failed"
+  fi
+  EV_EXEC_US="$(prop ExecMainStartTimestampMonotonic)"
+  try_arm_running "$2" || { say "attempt: the arm was not RUNNING within $2 s (daemon: $(prop StatusText))"; return 1; }
+  EV_MARK="$(tl_line "$m" '"event":"command","cmd":"RUN"')"
+  [ -n "$EV_MARK" ] || { say "attempt: no RUN accepted after the restart"; return 1; }
+  if ! tl_wait "$EV_MARK" "\"event\":\"command\",\"cmd\":\"(STOP|FAULT)\".*\"cause\":($3)," "$4"; then
+    say "attempt: no STOP/FAULT with cause $3; commands since RUN:"; tl_since "$EV_MARK" | grep '"event":"command"' | tail -n 4
+    return 1
+  fi
+  EV_CMD="$(tl_first "$EV_MARK" "\"event\":\"command\",\"cmd\":\"(STOP|FAULT)\".*\"cause\":($3),")"
+  # Evidence only if the arm was running when the event came: the stop that ended the last RUN/SLOW before this
+  # command began at most 5 s before it (a step blocked by the event may first give a stale-decision STOP); a stop
+  # earlier than that was another fault, before the event.
+  ev_line="$(tl_line "$EV_MARK" "\"event\":\"command\",\"cmd\":\"(STOP|FAULT)\".*\"cause\":($3),")"
+  sed -n "${EV_MARK},${ev_line}p" "$TL" | grep '"event":"command"' >/tmp/ev.cmds
+  chain="$(awk '/"cmd":"(RUN|SLOW)"/ { first = "" ; next } first == "" { first = $0 } END { print first }' /tmp/ev.cmds)"
+  gap="$(dt "$(echo "$chain" | jnum t)" "$(echo "$EV_CMD" | jnum t)")"
+  if ! awk -v g="$gap" 'BEGIN { exit !(g <= 5.0) }'; then
+    say "attempt: the daemon had stopped $gap s before the event, for another cause: $chain"
+    return 1
+  fi
+  [ "$chain" = "$EV_CMD" ] || say "stopped from RUN by: $chain; $gap s later: $EV_CMD"
+}
+# Up to 3 attempts of scene_event_attempt (same arguments); fails the row if none shows the event.
+scene_event() {
+  USE_SCENE_DONE=""
+  for a in 1 2 3; do
+    scene_event_attempt "$@" && { say "event seen on attempt $a"; return 0; }
+  done
+  fail "3 attempts, none showed a STOP/FAULT with cause $3 from RUN"
+}
 
 # safetyd's commands reach the arm: RUN accepted (validated group: counter, CRC, inverted copy, data ID, config
 # checksum), the arm runs at the commanded speed.
@@ -234,20 +292,12 @@ can_protective_stop() {
     n > 0 && $1 == "speed_mps" { v[n] = $3 } n > 0 && $1 == "wait_s" { w[n] = 1 }
     END { t = 0; for (i = 2; i <= n; i++) { t += sqrt((x[i]-x[i-1])^2 + (y[i]-y[i-1])^2) / v[i]; if (w[i]) { printf "%.3f", t; exit } } }' "$scene")"
   [ -n "$reach" ] || fail "cannot read the person's path from the scene"
-  sed -i 's/^scenario = .*/scenario = "hil_walk_in_now.toml"/' "$CONF"
-  recommission_and_restart
-  m="$RESTART_MARK"
-  exec_us="$(prop ExecMainStartTimestampMonotonic)"
-  say "daemon restarted (exec at monotonic $exec_us us); the person enters 50 s after its start and is closest $reach s later"
-  wait_arm_running 50  # before the person enters (50 s after the start)
-  m2="$(tl_line "$m" '"event":"command","cmd":"RUN"')"
-  [ -n "$m2" ] || fail "no RUN accepted before the person came"
-  tl_wait "$m2" '"event":"command","cmd":"STOP".*"cause":2,' 120 || {
-    tl_since "$m2" | grep '"event":"command"' | tail -n 5; fail "no protective STOP accepted"; }
-  tl_first "$m2" '"event":"command","cmd":"SLOW"' || true
-  stop="$(tl_first "$m2" '"event":"command","cmd":"STOP".*"cause":2,')"
+  scene_event hil_walk_in_now.toml 50 2 120  # RUN before the person enters (50 s after the start)
+  exec_us="$EV_EXEC_US"; stop="$EV_CMD"
+  say "daemon started (exec at monotonic $exec_us us); the person enters 50 s after its start and is closest $reach s later"
+  tl_first "$EV_MARK" '"event":"command","cmd":"SLOW"' || true
   echo "$stop"
-  m3="$(tl_line "$m2" '"event":"command","cmd":"STOP".*"cause":2,')"
+  m3="$(tl_line "$EV_MARK" '"event":"command","cmd":"STOP".*"cause":2,')"
   tl_wait "$m3" "$STOPPED" 10 || fail "the arm did not stop"
   st="$(tl_first "$m3" "$STOPPED")"
   echo "$st"
@@ -262,7 +312,8 @@ can_protective_stop() {
 }
 
 # Latency on the bus from a frame's arrival to safetyd's STOP frame: the arm controller reports a fault of its own
-# (--arm-fault internal_fault, six 3 s windows 35 s apart); the daemon must answer it with FAULT/STOP. hil_probe
+# (--arm-fault internal_fault, eight 3 s windows 30 s apart, on the empty scene); the daemon must answer it with
+# FAULT/STOP. hil_probe
 # stop-latency measures the kernel RX stamp of the first ArmState frame saying FAULT to that of the first STOP/FAULT
 # command frame (one socket, one clock), only when the daemon had commanded motion for a second before. Five
 # samples, each ending with the arm STOPPED and an operator reset. The daemon reads the bus once per pipeline step
@@ -272,9 +323,9 @@ can_stop_latency() {
   id -nG root | grep -qw safetyd-operators || usermod -aG safetyd-operators root ||
     fail "cannot make root an operator"
   w=""
-  for t in 45 80 115 150 185 220; do w="$w --arm-fault internal_fault@$t+3"; done
-  armsim_start "$w"
-  reset_daemon 60  # the restart of the arm controller was itself an arm-status timeout
+  for t in 60 90 120 150 180 210 240 270; do w="$w --arm-fault internal_fault@$t+3"; done
+  empty_scene
+  use_scene hil_empty.toml "$w"
   : >/tmp/lat.out
   i=0
   while [ $i -lt 5 ]; do
@@ -399,16 +450,9 @@ camera_frozen() {
   cp /etc/safetyd/hil_walk_in_stop.toml /etc/safetyd/hil_camera_faults.toml
   printf '\n[[camera_fault]]\ncamera = 1\nkind = "freeze"\nstart_s = 40.0\nend_s = 50.0\n' >>/etc/safetyd/hil_camera_faults.toml
   printf '\n[[camera_fault]]\ncamera = 0\nkind = "cover"\nstart_s = 75.0\nend_s = 85.0\n' >>/etc/safetyd/hil_camera_faults.toml
-  sed -i 's/^scenario = .*/scenario = "hil_camera_faults.toml"/' "$CONF"
-  recommission_and_restart
-  m="$RESTART_MARK"
-  wait_arm_running 40  # before the freeze (40 s after the start)
-  m2="$(tl_line "$m" '"event":"command","cmd":"RUN"')"
-  [ -n "$m2" ] || fail "no RUN before the camera fault"
-  tl_wait "$m2" '"event":"command","cmd":"(STOP|FAULT)".*"cause":4098,' 90 || {
-    tl_since "$m2" | grep '"event":"command"' | tail -n 5; fail "no FAULT/STOP for the frozen camera at the arm"; }
-  tl_first "$m2" '"event":"command","cmd":"(STOP|FAULT)"'
-  m3="$(tl_line "$m2" '"event":"command","cmd":"(STOP|FAULT)"')"
+  scene_event hil_camera_faults.toml 40 4098 90  # RUN before the freeze (40 s after the start)
+  echo "$EV_CMD"
+  m3="$(tl_line "$EV_MARK" '"event":"command","cmd":"(STOP|FAULT)".*"cause":4098,')"
   tl_wait "$m3" "$STOPPED" 10 || fail "the arm did not stop"
   tl_first "$m3" "$STOPPED"
 }
@@ -422,6 +466,57 @@ camera_covered() {
   m3="$(tl_line "$m" '"event":"command","cmd":"(STOP|FAULT)"')"
   tl_wait "$m3" "$STOPPED" 10 || fail "the arm did not stop"
   tl_first "$m3" "$STOPPED"
+}
+
+# The camera source stops delivering (a scene "stop" fault: camera 0 sends no frame 40-50 s after the daemon's
+# start; the simulated source's own key, docs/hil.md). The daemon gets no pair, its camera timeout (1.9 s here)
+# runs out, and it commands STOP/FAULT with the camera-timeout cause (0x1001); the arm accepts it and stops.
+camera_frames_stop() {
+  sc=/etc/safetyd/hil_camera_stop.toml
+  cp /etc/safetyd/hil_walk_in_stop.toml "$sc"
+  printf '\n[[camera_fault]]\ncamera = 0\nkind = "stop"\nstart_s = 40.0\nend_s = 50.0\n' >>"$sc"
+  scene_event hil_camera_stop.toml 40 4097 90  # RUN before the camera goes silent (40 s after the start)
+  exec_us="$EV_EXEC_US"; cmd="$EV_CMD"; echo "$cmd"
+  m2="$EV_MARK"
+  m3="$(tl_line "$m2" '"event":"command","cmd":"(STOP|FAULT)".*"cause":4097,')"
+  tl_wait "$m3" "$STOPPED" 10 || fail "the arm did not stop"
+  st="$(tl_first "$m3" "$STOPPED")"; echo "$st"
+  clock0="$(head -n 1 "$TL" | jnum clock_s)"
+  # The scene's clock starts at the daemon's exec at the earliest: the silence began at exec + 40 s or later.
+  awk -v e="$exec_us" -v c="$clock0" -v tc="$(echo "$cmd" | jnum t)" -v ts="$(echo "$st" | jnum t)" 'BEGIN {
+    printf "camera silent from (at the earliest) exec + 40 s: STOP accepted at most %.2f s and the arm at standstill at most %.2f s after it (camera timeout 1.9 s, 1 fps)\n", c + tc - (e / 1e6 + 40), c + ts - (e / 1e6 + 40) }'
+  journalctl -u "$U" --no-pager | grep -m1 -E 'transition state=(STOP|FAULT) cause=camera-timeout' || true
+}
+
+# A pipeline stage stalls (a scene "hang" fault: camera 0's driver call does not return 40-70 s after the daemon's
+# start, so the capture stage stops beating). The daemon's watchdog gate then withholds WATCHDOG=1 and systemd
+# (WatchdogSec=2) kills and restarts it; meanwhile the output cycle has no fresh decision (STOP, stale decision) and
+# at worst the arm's SCT catches the silence. The arm ends STOPPED, and the restarted process becomes active.
+# The running process read its scene at start: the copy on disk loses the hang at once, so the restarted process
+# runs clean (same file name, so the same config checksum and the arm's commissioning still holds).
+stage_stall() {
+  sc=/etc/safetyd/hil_stage_stall.toml
+  cp /etc/safetyd/hil_walk_in_stop.toml "$sc"
+  printf '\n[[camera_fault]]\ncamera = 0\nkind = "hang"\nstart_s = 40.0\nend_s = 70.0\n' >>"$sc"
+  sed -i 's/^scenario = .*/scenario = "hil_stage_stall.toml"/' "$CONF"
+  recommission_and_restart
+  m="$RESTART_MARK"
+  cp /etc/safetyd/hil_walk_in_stop.toml "$sc"
+  pid="$(running_pid)" || exit 1
+  n0="$(prop NRestarts)"; since="$(date +%s)"
+  wait_arm_running 40  # before the stall
+  m2="$(tl_line "$m" '"event":"command","cmd":"RUN"')"
+  [ -n "$m2" ] || fail "no RUN before the stall"
+  hil-until 120 sh -c "test \"\$(systemctl show -p NRestarts --value $U)\" -gt $n0" || fail "no restart after the stall"
+  say "pid $pid restarted: new pid $(main_pid), restarts $(prop NRestarts) (was $n0)"
+  journalctl -b --since "@$since" --no-pager | grep -E 'Watchdog timeout|stage-stalled|stage stalled' | head -n 3
+  journalctl -b --since "@$since" --no-pager | grep -q 'safetyd.service: Watchdog timeout' ||
+    fail "the restart was not systemd's watchdog"
+  tl_wait "$m2" "$STOPPED" 30 || fail "the arm did not stop after the stall"
+  tl_first "$m2" '"event":"command","cmd":"(STOP|FAULT)"' || true
+  tl_first "$m2" '"event":"link_lost"' || true
+  tl_first "$m2" "$STOPPED"
+  hil-until 90 sh -c "test \"\$(systemctl show -p ActiveState --value $U)\" = active" || fail "not active again"
 }
 
 "$@"
