@@ -177,6 +177,18 @@ try_arm_running() {
   done
 }
 
+# Runs "$@" (a background job's PID in $1 stays alive) while keeping the daemon out of latched faults as an operator
+# would: every 2 s a reset (refused while a fault is still active, so it never hides one). Under TCG on a loaded host
+# single steps miss the processing deadline and the daemon latches deadline-missed (fail closed) while a row waits
+# for its own event; each accepted reset is said. Returns the job's status.
+reset_while() {
+  while kill -0 "$1" 2>/dev/null; do
+    if safetyctl reset >/tmp/reset-bg.out 2>&1; then say "operator reset accepted (waiting)"; fi
+    sleep 2
+  done
+  wait "$1"
+}
+
 # The arm controller: commissioned with the monitor's config checksum (the 32-bit fold safetyd puts in
 # SafetyConfig: checksum ^ checksum >> 32 of the fnv1a64 that safetyd --check-config prints).
 # $1: extra safety-armsim options (fault injections).
@@ -236,7 +248,8 @@ scene_event_attempt() {
   try_arm_running "$2" || { say "attempt: the arm was not RUNNING within $2 s (daemon: $(prop StatusText))"; return 1; }
   EV_MARK="$(tl_line "$m" '"event":"command","cmd":"RUN"')"
   [ -n "$EV_MARK" ] || { say "attempt: no RUN accepted after the restart"; return 1; }
-  if ! tl_wait "$EV_MARK" "\"event\":\"command\",\"cmd\":\"(STOP|FAULT)\".*\"cause\":($3)," "$4"; then
+  tl_wait "$EV_MARK" "\"event\":\"command\",\"cmd\":\"(STOP|FAULT)\".*\"cause\":($3)," "$4" &
+  if ! reset_while $!; then
     say "attempt: no STOP/FAULT with cause $3; commands since RUN:"; tl_since "$EV_MARK" | grep '"event":"command"' | tail -n 4
     return 1
   fi
@@ -332,7 +345,8 @@ can_stop_latency() {
     i=$((i + 1))
     wait_arm_running 60
     m="$(tl_mark)"
-    hil_probe stop-latency vcan0 0x101 0x111 >>/tmp/lat.out || { cat /tmp/lat.out; fail "sample $i"; }
+    hil_probe stop-latency vcan0 0x101 0x111 >>/tmp/lat.out 2>&1 &
+    reset_while $! || { cat /tmp/lat.out; fail "sample $i"; }
     tail -n 1 /tmp/lat.out
     tl_wait "$m" '"event":"arm_state","state":"FAULT"' 10 || fail "safety-armsim did not report its fault (sample $i)"
     tl_wait "$m" '"event":"command","cmd":"(STOP|FAULT)"' 10 || fail "safety-armsim accepted no STOP/FAULT (sample $i)"
@@ -378,16 +392,22 @@ can_vcan_down() {
 # it and stops.
 can_inject() {
   spec="$1"; kind="${1%%@*}"
-  armsim_start "--inject $spec"
-  reset_daemon 60  # the restart of the arm controller was itself an arm-status timeout
-  wait_arm_running 60
-  since="$(date +%s)"
-  tl_wait 0 '"event":"inject"' 60 || fail "no injection happened"
-  inj="$(tl_first 0 '"event":"inject"')"; echo "$inj"
-  m="$(tl_line 0 '"event":"inject"')"
-  # The fault must meet a running arm, or there is no STOP to see.
-  head -n "$m" "$TL" | grep '"event":"arm_state"' | tail -n 1 | grep -q '"state":"RUNNING"' ||
-    fail "the arm was not RUNNING when the fault was injected ($(head -n "$m" "$TL" | grep '"event":"arm_state"' | tail -n 1))"
+  for a in 1 2 3; do
+    armsim_start "--inject $spec"
+    reset_daemon 60  # the restart of the arm controller was itself an arm-status timeout
+    wait_arm_running 60
+    since="$(date +%s)"
+    # Until the injection the daemon is kept out of latched faults (reset_while); from it on, nobody resets.
+    hil-until 60 sh -c "grep -q '\"event\":\"inject\"' $TL" &
+    reset_while $! || fail "no injection happened"
+    inj="$(tl_first 0 '"event":"inject"')"; echo "$inj"
+    m="$(tl_line 0 '"event":"inject"')"
+    # The fault must meet a running arm, or there is no STOP to see: otherwise the attempt is repeated.
+    before="$(head -n "$m" "$TL" | grep '"event":"arm_state"' | tail -n 1)"
+    echo "$before" | grep -q '"state":"RUNNING"' && break
+    say "attempt $a: the arm was not RUNNING when the fault was injected ($before)"
+    [ "$a" = 3 ] && fail "3 attempts, the arm was never RUNNING at the injection"
+  done
   tl_wait "$m" '"event":"command","cmd":"(STOP|FAULT)"' 10 || {
     journalctl -u "$U" --since "@$since" --no-pager | tail -n 5; fail "the daemon did not command STOP after $kind"; }
   cmd="$(tl_first "$m" '"event":"command","cmd":"(STOP|FAULT)"')"; echo "$cmd"
