@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdio>
 #include <optional>
 #include <span>
 
@@ -425,8 +426,12 @@ Expected<std::unique_ptr<Pipeline>, std::string> make_pipeline(const config::Dae
       parts.stereo = std::move(source);
       parts.keep_alive = simulator;
       parts.monotonic_timestamps = c.realtime;
+      // The scene's clock origin (frame n is due at origin + n / fps), so a test can put the scene's truth (a
+      // person's entry time) beside other monotonic times, e.g. the arm controller's standstill (docs/hil.md).
+      char origin[64];
+      std::snprintf(origin, sizeof origin, "; scene clock origin at monotonic %.3f s", timing.start.seconds());
       desc = "source sim (scenario " + c.scenario + ", " + std::to_string(simulator->frame_count()) +
-             " frames, rendered in-process on its own thread)";
+             " frames, rendered in-process on its own thread" + origin + ")";
       break;
     }
   }

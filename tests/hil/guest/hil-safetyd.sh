@@ -317,10 +317,15 @@ can_protective_stop() {
   tl_first "$m3" '"event":"stop_end"' || true
   clock0="$(head -n 1 "$TL" | jnum clock_s)"
   [ -n "$clock0" ] || fail "no clock_s in the timeline's start event"
-  awk -v e="$exec_us" -v r="$reach" -v c="$clock0" -v ts="$(echo "$st" | jnum t)" -v tc="$(echo "$stop" | jnum t)" \
+  # The scene's own clock origin (frame n is due at origin + n / fps), from the daemon's start-up line; the
+  # person enters at origin + 50 s. (systemd's exec time is an earlier bound, and under TCG the start-up before
+  # the scene's clock begins takes seconds, so it would charge the start-up to the stop.)
+  origin="$(journalctl -u "$U" _PID="$(main_pid)" --no-pager | sed -n 's/.*scene clock origin at monotonic \([0-9.]*\) s.*/\1/p' | tail -n 1)"
+  [ -n "$origin" ] || fail "no scene clock origin in the daemon's start-up line"
+  awk -v o="$origin" -v e="$exec_us" -v r="$reach" -v c="$clock0" -v ts="$(echo "$st" | jnum t)" -v tc="$(echo "$stop" | jnum t)" \
       -v d="$(echo "$stop" | jnum min_distance_mm)" 'BEGIN {
-    closest = e / 1e6 + 50 + r; still = c + ts;
-    printf "STOP accepted %.2f s and arm at standstill %.2f s after the earliest possible entry; the person is closest %.2f s after it: margin %.2f s (reported distance lower bound %.2f m)\n", c + tc - (e / 1e6 + 50), still - (e / 1e6 + 50), r, closest - still, d / 1000;
+    entry = o + 50; closest = entry + r; still = c + ts;
+    printf "scene clock origin %.3f s monotonic (%.2f s after exec); STOP accepted %.2f s and arm at standstill %.2f s after the entry; the person is closest %.2f s after it: margin %.2f s (reported distance lower bound %.2f m)\n", o, o - e / 1e6, c + tc - entry, still - entry, r, closest - still, d / 1000;
     exit !(still < closest) }' || fail "the arm was not at standstill before the person's closest approach"
 }
 
@@ -463,13 +468,12 @@ sigkill_arm_stopped() {
   echo "$first" | grep -qE '"cmd":"(STOP|FAULT)","speed":0,' || fail "the first command after the kill lets the arm move"
 }
 
-# Camera faults from the scene (camera_fault tables: the in-process simulator renders them): camera 1 frozen 40-50 s
-# and camera 0 covered 75-85 s after the daemon's start. Each ends in FAULT with the camera's cause at the arm and
+# Camera faults from the scene (camera_fault tables: the in-process simulator renders them): camera 1 frozen, or
+# camera 0 covered, 40-50 s after the daemon's start, each on its own scene. Each ends in FAULT with the camera's cause at the arm and
 # the arm STOPPED; the fault stays latched until a reset after the camera recovered.
 camera_frozen() {
   cp /etc/safetyd/hil_walk_in_stop.toml /etc/safetyd/hil_camera_faults.toml
   printf '\n[[camera_fault]]\ncamera = 1\nkind = "freeze"\nstart_s = 40.0\nend_s = 50.0\n' >>/etc/safetyd/hil_camera_faults.toml
-  printf '\n[[camera_fault]]\ncamera = 0\nkind = "cover"\nstart_s = 75.0\nend_s = 85.0\n' >>/etc/safetyd/hil_camera_faults.toml
   scene_event hil_camera_faults.toml 40 4098 90  # RUN before the freeze (40 s after the start)
   echo "$EV_CMD"
   m3="$(tl_line "$EV_MARK" '"event":"command","cmd":"(STOP|FAULT)".*"cause":4098,')"
@@ -477,13 +481,13 @@ camera_frozen() {
   tl_first "$m3" "$STOPPED"
 }
 camera_covered() {
-  reset_daemon 60  # accepted once camera 1 delivers fresh images again (50 s)
-  wait_arm_running 60
-  m="$(tl_mark)"
-  tl_wait "$m" '"event":"command","cmd":"(STOP|FAULT)".*"cause":4099,' 90 || {
-    tl_since "$m" | grep '"event":"command"' | tail -n 5; fail "no FAULT/STOP for the covered camera at the arm"; }
-  tl_first "$m" '"event":"command","cmd":"(STOP|FAULT)"'
-  m3="$(tl_line "$m" '"event":"command","cmd":"(STOP|FAULT)"')"
+  # A scene of its own (camera 0 covered 40-50 s after the start), so the row can start it again when the daemon
+  # was stopped for another cause when the cover came (scene_event).
+  cp /etc/safetyd/hil_walk_in_stop.toml /etc/safetyd/hil_camera_covered.toml
+  printf '\n[[camera_fault]]\ncamera = 0\nkind = "cover"\nstart_s = 40.0\nend_s = 50.0\n' >>/etc/safetyd/hil_camera_covered.toml
+  scene_event hil_camera_covered.toml 40 4099 90
+  echo "$EV_CMD"
+  m3="$(tl_line "$EV_MARK" '"event":"command","cmd":"(STOP|FAULT)".*"cause":4099,')"
   tl_wait "$m3" "$STOPPED" 10 || fail "the arm did not stop"
   tl_first "$m3" "$STOPPED"
 }
@@ -502,9 +506,11 @@ camera_frames_stop() {
   tl_wait "$m3" "$STOPPED" 10 || fail "the arm did not stop"
   st="$(tl_first "$m3" "$STOPPED")"; echo "$st"
   clock0="$(head -n 1 "$TL" | jnum clock_s)"
-  # The scene's clock starts at the daemon's exec at the earliest: the silence began at exec + 40 s or later.
-  awk -v e="$exec_us" -v c="$clock0" -v tc="$(echo "$cmd" | jnum t)" -v ts="$(echo "$st" | jnum t)" 'BEGIN {
-    printf "camera silent from (at the earliest) exec + 40 s: STOP accepted at most %.2f s and the arm at standstill at most %.2f s after it (camera timeout 1.9 s, 1 fps)\n", c + tc - (e / 1e6 + 40), c + ts - (e / 1e6 + 40) }'
+  # The silence begins at the scene's clock origin (the daemon's start-up line) + 40 s.
+  origin="$(journalctl -u "$U" _PID="$(main_pid)" --no-pager | sed -n 's/.*scene clock origin at monotonic \([0-9.]*\) s.*/\1/p' | tail -n 1)"
+  [ -n "$origin" ] || fail "no scene clock origin in the daemon's start-up line"
+  awk -v o="$origin" -v c="$clock0" -v tc="$(echo "$cmd" | jnum t)" -v ts="$(echo "$st" | jnum t)" 'BEGIN {
+    printf "camera silent from scene origin + 40 s: STOP accepted %.2f s and the arm at standstill %.2f s after it (camera timeout 1.9 s, 1 fps)\n", c + tc - (o + 40), c + ts - (o + 40) }'
   journalctl -u "$U" --no-pager | grep -m1 -E 'transition state=(STOP|FAULT) cause=camera-timeout' || true
 }
 
