@@ -6,6 +6,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "vision/image_circle.hpp"
+
 namespace safetyd::safety {
 
 namespace {
@@ -305,17 +307,10 @@ void PersonChain::build_candidates(std::size_t c) noexcept {
       cand.noise.sigma_px *= cfg_.coast_bound_factor;
     }
     // A moved (held/coasting) pixel or a box point can leave the image circle: pull it toward the image centre
-    // (lower incidence: toward the robot, the conservative side) until it is a valid pixel.
-    const cv::Mat1b& valid = perception_[c].valid_mask();
-    const Eigen::Vector2d centre(kp.cx, kp.cy);
-    for (int step = 0; step < 64; ++step) {
-      const int u = static_cast<int>(std::lround(px.x())), v = static_cast<int>(std::lround(px.y()));
-      if (u >= 0 && v >= 0 && u < valid.cols && v < valid.rows && valid(v, u) != 0) break;
-      const Eigen::Vector2d to_c = centre - px;
-      const double len = to_c.norm();
-      if (len < 1.0) break;
-      px += to_c / len;
-    }
+    // (lower incidence: toward the robot, the conservative side) until the point itself has a ray. Testing its
+    // rounded pixel instead left points just past the rim, which no camera ray could locate: an unlocated person
+    // and invalid evidence (two_crossing, 6.83 s). One that cannot be pulled in stays unlocated (fail closed).
+    (void)vision::pull_into_image_circle(rig_.cameras[c].model, px);
     cand.px = px;
     // Feature array, each entry divided by the width the tracker uses for the same feature, so that one unit is
     // "one tracker sigma" in both cameras. Direction (azimuth, incidence) is left out: it differs between the

@@ -13,4 +13,23 @@ cv::Mat1b valid_pixel_mask(const Kb4CameraD& camera) {
   return mask;
 }
 
+bool pull_into_image_circle(const Kb4CameraD& camera, Eigen::Vector2d& px, int max_steps) {
+  const auto& kp = camera.params();
+  const Eigen::Vector2d centre(kp.cx, kp.cy);
+  for (int step = 0;; ++step) {
+    const bool in_image = px.x() >= 0.0 && px.y() >= 0.0 && px.x() <= static_cast<double>(camera.width() - 1) &&
+                          px.y() <= static_cast<double>(camera.height() - 1);
+    if (in_image && camera.unproject(px).has_value()) return true;
+    if (step >= max_steps) break;
+    const Eigen::Vector2d to_c = centre - px;
+    const double len = to_c.norm();
+    if (len < 1.0) {
+      px = centre;  // the last partial step
+      continue;
+    }
+    px += to_c / len;
+  }
+  return false;
+}
+
 }  // namespace safetyd::vision

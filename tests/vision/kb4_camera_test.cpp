@@ -156,3 +156,56 @@ TEST(ImageCircle, MaskIsTheImageCircleOfA185DegreeLens) {
 
 }  // namespace
 }  // namespace safetyd::vision
+
+namespace safetyd::vision {
+namespace {
+
+// two_crossing, 6.83 s (issue 5): a coasting track's carried pixel (546.3, 388.1) had been pulled until its
+// *rounded* pixel was valid, but the point itself lay just past the rim, so it had no ray, the person could not be
+// located and the chain's evidence was invalid (0x1010). Every point just outside the rim (found from the model,
+// on every row) whose rounded pixel is valid must end inside: unproject succeeds at the returned point.
+TEST(ImageCircle, PullBringsSubPixelPointsPastTheRimInside) {
+  const Kb4CameraD cam = lens185<double>();
+  const auto& p = cam.params();
+  const cv::Mat1b mask = valid_pixel_mask(cam);
+  int cases = 0;
+  for (int v = 0; v < p.height; ++v) {
+    for (const double dir : {-1.0, 1.0}) {
+      // Walk outward along the row from the principal point's column to the first point without a ray.
+      double u = p.cx;
+      const Eigen::Vector2d start(u, v);
+      if (!cam.unproject(start)) continue;
+      while (u > -1.0 && u < p.width && cam.unproject(Eigen::Vector2d(u, v))) u += dir * 0.01;
+      for (double e = 0.0; e < 0.5; e += 0.05) {
+        Eigen::Vector2d q(u + dir * e, v);
+        if (cam.unproject(q)) continue;
+        const long ur = std::lround(q.x());
+        if (ur < 0 || ur >= p.width || mask(v, static_cast<int>(ur)) == 0) continue;  // only the ambiguous case
+        ++cases;
+        const Eigen::Vector2d before = q;
+        ASSERT_TRUE(pull_into_image_circle(cam, q)) << "from " << before.transpose();
+        EXPECT_TRUE(cam.unproject(q).has_value()) << "from " << before.transpose() << " to " << q.transpose();
+        EXPECT_LE((q - before).norm(), 2.0);  // a pixel or two toward the centre, not more
+      }
+    }
+  }
+  EXPECT_GT(cases, 50);  // the rim crosses many rows with a valid rounded pixel just outside it
+}
+
+TEST(ImageCircle, PullLeavesValidPointsAndReportsHopelessOnes) {
+  const Kb4CameraD cam = lens185<double>();
+  Eigen::Vector2d inside(300.25, 200.75);
+  ASSERT_TRUE(pull_into_image_circle(cam, inside));
+  EXPECT_EQ(inside, Eigen::Vector2d(300.25, 200.75));
+  // 20 px past the rim on the principal point's row: too far for 3 steps, reached with the default.
+  double u = cam.params().cx;
+  while (cam.unproject(Eigen::Vector2d(u, 240.0))) u += 0.01;
+  Eigen::Vector2d far_out(u + 20.0, 240.0);
+  EXPECT_FALSE(pull_into_image_circle(cam, far_out, 3));
+  Eigen::Vector2d far_out2(u + 20.0, 240.0);
+  EXPECT_TRUE(pull_into_image_circle(cam, far_out2));
+  EXPECT_TRUE(cam.unproject(far_out2).has_value());
+}
+
+}  // namespace
+}  // namespace safetyd::vision
