@@ -329,3 +329,66 @@ TEST(Perception, BlinkingScreenLeavesNoPersonTrack) {
 
 }  // namespace
 }  // namespace safetyd::vision
+
+namespace safetyd::vision {
+namespace {
+
+bool person_track(const Track& t) { return t.confirmed && !t.artefact && !t.suspect; }
+
+// A screen that switches on in place, away from everything that moves, is not a person from its first frame on
+// (empty_room, issue 5: a screen's first toggles made person tracks for seconds before the flicker counters could
+// know it blinks). Physics, not flicker: a body cannot appear whole out of background the camera saw.
+TEST(Perception, ScreenSwitchingOnInPlaceIsNeverAPerson) {
+  Sequence s;
+  PerceptionPipeline p = make(s.cam);
+  const cv::Rect screen(420, 150, 30, 20);
+  int f = 0;
+  for (; f < 90; ++f) {  // empty room, 3 s: the model is built
+    s.render(nullptr);
+    ASSERT_TRUE(p.process(s.frame, test::frame_time(f), {}));
+  }
+  int tracked = 0;
+  for (int k = 0; k < 60; ++k, ++f) {  // on for 2 s, steady
+    s.render(nullptr);
+    cv::rectangle(s.frame, screen, cv::Scalar(235, 235, 235), cv::FILLED);
+    ASSERT_TRUE(p.process(s.frame, test::frame_time(f), {}));
+    for (const Track& t : p.tracks()) {
+      if ((t.box & screen).area() == 0) continue;
+      ++tracked;
+      EXPECT_FALSE(person_track(t)) << "frame " << k << " after switching on";
+    }
+  }
+  EXPECT_GT(tracked, 50);  // it is tracked (foreground, protected), only not as a person
+}
+
+// A person who walks in across the image circle's rim is a person from the first frame their track exists; one
+// who appears in the middle (stepping out from behind furniture) is one as soon as they have moved 2 px.
+TEST(Perception, PeopleWalkingInArePeopleAtOnce) {
+  for (const int x0 : {60, 250}) {  // 60: across the rim of the image circle (x ~ 81 on this row); 250: inside
+    Sequence s;
+    PerceptionPipeline p = make(s.cam);
+    int f = 0;
+    for (; f < 90; ++f) {
+      s.render(nullptr);
+      ASSERT_TRUE(p.process(s.frame, test::frame_time(f), {}));
+    }
+    int first = -1;
+    for (int k = 0; k < 60; ++k, ++f) {
+      const cv::Rect r(x0 + 3 * k, 200, 26, 70);  // 3 px per frame: about 0.9 m/s at 3 m
+      s.render(&r);
+      ASSERT_TRUE(p.process(s.frame, test::frame_time(f), {}));
+      const Track* t = track_over(p, r & cv::Rect(82, 0, 640, 480));
+      if (t == nullptr || !t->confirmed) continue;
+      if (first < 0) first = k;
+      // Across the rim: at once. Inside: once it has moved (one frame later).
+      if (x0 < 81 || k >= first + 1) {
+        EXPECT_FALSE(t->suspect) << "x0 " << x0 << " frame " << k;
+      }
+    }
+    EXPECT_GE(first, 0) << x0;
+    EXPECT_LE(first, 4) << x0;
+  }
+}
+
+}  // namespace
+}  // namespace safetyd::vision
