@@ -274,8 +274,7 @@ void PersonChain::build_candidates(std::size_t c) noexcept {
   const auto& kp = rig_.cameras[c].model.params();
   for (std::size_t i = 0; i < tracks.size(); ++i) {
     const vision::Track& tr = tracks[i];
-    // Suspect: appeared whole out of seen background and has not moved since (a switched screen or lamp).
-    if (!tr.confirmed || tr.artefact || tr.suspect) continue;
+    if (!tr.confirmed || tr.artefact) continue;
     TrackMemory* mem = memory_for(c, tr.id, true);
     if (mem != nullptr) mem->alive = true;
     vision::MatchCandidate cand;

@@ -71,9 +71,6 @@ struct Blob {
   bool oversized = false;
   bool suppressed = false;       // dropped after extraction (e.g. a ghost): not rendered, not tracked
   float dynamic_share = 0.f;     // share of its pixels that keep toggling (blinking screen), set by the caller
-  // Appeared whole in this frame out of seen background: no foreground of the previous frame in or next to its
-  // box, away from the view's edge, the robot and every person track (set by the caller, see PerceptionParams).
-  bool sudden = false;
 };
 
 class BlobExtractor {
@@ -110,9 +107,6 @@ class BlobExtractor {
   }
   void set_dynamic_share(std::size_t i, float share) noexcept {
     if (i < blobs_.size()) blobs_[i].dynamic_share = share;
-  }
-  void set_sudden(std::size_t i, bool sudden) noexcept {
-    if (i < blobs_.size()) blobs_[i].sudden = sudden;
   }
   // Full rectangle of blob i including robot pixels.
   [[nodiscard]] cv::Rect full_box(std::size_t i) const noexcept { return full_boxes_[i]; }

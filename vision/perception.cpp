@@ -25,7 +25,7 @@ const char* to_string(PerceptionError e) noexcept {
 bool PerceptionParams::valid() const noexcept {
   return background.valid() && blobs.valid() && pattern.valid() && tracker.valid() &&
          std::isfinite(appearance_settle_s) && appearance_settle_s >= 0.0 && std::isfinite(ghost_edge_ratio) &&
-         ghost_edge_ratio >= 0.0 && sudden_margin_px >= 0 && sudden_margin_px <= 32;
+         ghost_edge_ratio >= 0.0;
 }
 
 Expected<PerceptionPipeline, PerceptionError> PerceptionPipeline::create(const Kb4CameraD& camera,
@@ -65,7 +65,6 @@ void PerceptionPipeline::reset() noexcept {
   bg_.reset();
   tracker_.clear();
   have_previous_ = false;
-  detected_before_ = false;
   had_global_change_ = false;
 }
 
@@ -76,7 +75,6 @@ Expected<void, PerceptionError> PerceptionPipeline::set_reference(const cv::Mat&
                                                                     : PerceptionError::kBadFrame);
   tracker_.clear();
   have_previous_ = false;
-  detected_before_ = false;
   had_global_change_ = false;
   return {};
 }
@@ -249,43 +247,6 @@ Expected<PerceptionStep, PerceptionError> PerceptionPipeline::process(const cv::
     blobs_.set_dynamic_share(i, n > 0 ? static_cast<float>(d) / static_cast<float>(n) : 0.f);
   }
 
-  // Sudden blobs (PerceptionParams::sudden_margin_px). final_ still holds the previous frame's result here.
-  if (p_.sudden_margin_px > 0 && step.detection_valid && detected_before_ && !appearance_unreliable &&
-      !bs->global_change) {
-    const int m = p_.sudden_margin_px;
-    const cv::Rect all(0, 0, final_.cols, final_.rows);
-    for (std::size_t i = 0; i < blobs.size(); ++i) {
-      if (blobs[i].cls != BlobClass::kPerson || blobs[i].suppressed) continue;
-      const cv::Rect b = blobs[i].box;
-      const cv::Rect r(b.x - m, b.y - m, b.width + 2 * m, b.height + 2 * m);
-      if ((r & all) != r) continue;  // at the image border: may have entered the view
-      bool near = false;
-      for (const Track& tr : tracker_.tracks()) {
-        if (tr.artefact || tr.suspect) continue;  // not evidence of a moving occluder
-        if ((r & tr.box).area() > 0) {
-          near = true;
-          break;
-        }
-      }
-      for (int y = r.y; y < r.y + r.height && !near; ++y) {
-        const std::uint8_t* v = valid_.ptr<std::uint8_t>(y);
-        const std::uint8_t* f = final_.ptr<std::uint8_t>(y);
-        const std::uint8_t* rm = robot_mask.empty() ? nullptr : robot_mask.ptr<std::uint8_t>(y);
-        for (int x = r.x; x < r.x + r.width; ++x) {
-          // The image circle's rim, last frame's foreground (person or robot), the robot now.
-          if (v[x] == 0 || f[x] != 0 || (rm != nullptr && rm[x] != 0)) {
-            near = true;
-            break;
-          }
-        }
-      }
-      if (!near) {
-        blobs_.set_sudden(i, true);
-        ++step.sudden_blobs;
-      }
-    }
-  }
-
   // Keep last frame's person pixels for the flicker counters.
   const cv::Rect prev_box = person_box_;
   if (!prev_final_box_.empty()) prev_final_(prev_final_box_).setTo(0);
@@ -327,7 +288,6 @@ Expected<PerceptionStep, PerceptionError> PerceptionPipeline::process(const cv::
     const auto ts = tracker_.update(blobs, blob_patterns_, bgr, patterns_, t, appearance_unreliable);
     if (!ts) return unexpected(PerceptionError::kTimeNotIncreasing);
     step.track_overflow = ts->overflow;
-    detected_before_ = true;
   }
   step.tracks = static_cast<std::uint32_t>(tracker_.tracks().size());
   return step;

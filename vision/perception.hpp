@@ -49,14 +49,6 @@ struct PerceptionParams {
   // what an object that left behind (a "ghost"); it is re-learnt instead of tracked. The model's edge energy
   // along the outline must exceed the image's by this factor. 0 disables the test.
   double ghost_edge_ratio = 2.0;
-  // A person cannot appear whole in one frame out of background the camera saw: a body enters the view at its
-  // edge, or is uncovered by something that moves (the arm, another person), or steps out from behind an
-  // object and so grows over frames. A blob with no foreground of the previous frame within this margin of its
-  // box, not within it of the view's edge, the robot mask or a person track (held and coasting ones included),
-  // is "sudden" (a screen or a lamp switching, a reflection) and its new track is a suspect, not a person, until
-  // its blob moves or changes its outline (TrackerParams::suspect_*). The first frames after start or after a
-  // global change are exempt (everything appears at once there). 0 disables the test.
-  int sudden_margin_px = 3;
 
   [[nodiscard]] bool valid() const noexcept;
 };
@@ -65,7 +57,6 @@ struct PerceptionStep {
   MonoTime t{};
   BackgroundStep background;
   bool detection_valid = false;  // false on the first frame after start or reset
-  std::uint32_t sudden_blobs = 0;  // person blobs that appeared whole out of seen background (not people yet)
   std::uint32_t person_blobs = 0;
   std::uint32_t robot_blobs = 0;
   std::uint32_t ghosts_relearnt = 0;
@@ -137,7 +128,6 @@ class PerceptionPipeline {
   cv::Rect person_box_;   // box of the person pixels written into final_ this frame
   std::array<cv::Rect, Tracker::kMaxTracks> keep_{};  // people's track boxes, carried through a rebuild
   bool have_previous_ = false;
-  bool detected_before_ = false;  // a frame with valid detection has been processed since start/reset
   MonoTime last_global_change_{};
   bool had_global_change_ = false;
 };

@@ -33,8 +33,7 @@ bool TrackerParams::valid() const noexcept {
          pos(ncc_scale) && min_likelihood >= 0.0 && min_likelihood < 1.0 && velocity_gain > 0.0 &&
          velocity_gain <= 1.0 && pos(velocity_decay_s) && group_area_ratio >= 1.0 && merge_cover > 0.0 &&
          artefact_dynamic_share > 0.0 && artefact_dynamic_share <= 1.0 && artefact_max_travel >= 0.0 &&
-         merge_cover <= 1.0 && artefact_inherit_cover > 0.0 && artefact_inherit_cover <= 1.0 &&
-         std::isfinite(suspect_clear_px) && suspect_clear_px >= 0.0;
+         merge_cover <= 1.0 && artefact_inherit_cover > 0.0 && artefact_inherit_cover <= 1.0;
 }
 
 Expected<Tracker, TrackerError> Tracker::create(const TrackerParams& params) {
@@ -214,14 +213,6 @@ Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& 
     tr.dynamic_share = b.dynamic_share;
     const cv::Point2f d = tr.centroid - tr.origin;
     tr.travel_px = std::max(tr.travel_px, std::sqrt(d.dot(d)));
-    if (tr.suspect) {
-      const double lim = p_.suspect_clear_px;
-      const cv::Rect& o = tr.birth_box;
-      const bool moved = static_cast<double>(tr.travel_px) >= lim || std::abs(b.box.x - o.x) > lim ||
-                         std::abs(b.box.y - o.y) > lim || std::abs(b.box.br().x - o.br().x) > lim ||
-                         std::abs(b.box.br().y - o.br().y) > lim;
-      if (moved) tr.suspect = false;
-    }
     // A blinking screen flickers in place; a person who paced over the same pixels has travelled.
     tr.artefact = static_cast<double>(b.dynamic_share) >= p_.artefact_dynamic_share &&
                   static_cast<double>(tr.travel_px) < p_.artefact_max_travel * std::max(tr.box.width, tr.box.height);
@@ -321,8 +312,6 @@ Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& 
     slot->blob = static_cast<int>(j);
     slot->dynamic_share = b.dynamic_share;
     slot->artefact = static_cast<double>(b.dynamic_share) >= p_.artefact_dynamic_share;  // no travel yet
-    slot->suspect = b.sudden;
-    slot->birth_box = b.box;
     if (patterns[j].valid) {
       slot->pattern = patterns[j].pattern;
       slot->has_pattern = true;

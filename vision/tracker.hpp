@@ -66,10 +66,6 @@ struct TrackerParams {
   double group_area_ratio = 1.3;
   // Share of a track's predicted box that a matched blob must cover for the track to count as merged.
   double merge_cover = 0.3;
-  // A track born from a sudden blob (PerceptionParams::sudden_margin_px) stays a suspect until its blob's
-  // centroid has moved this far from where it was born, or an edge of its box this far from the birth box: a
-  // body moves, sways or keeps emerging; a switched screen keeps its outline to the noise of one edge pixel.
-  double suspect_clear_px = 2.0;
 
   [[nodiscard]] bool valid() const noexcept;
 };
@@ -94,8 +90,6 @@ struct Track {
   float match_ncc = 0.f;
   float dynamic_share = 0.f;  // of its last blob
   bool artefact = false;      // dynamic_share >= TrackerParams::artefact_dynamic_share: not a person
-  bool suspect = false;       // born from a sudden blob and not moved or changed since: not (yet) a person
-  cv::Rect birth_box;
 };
 
 struct TrackerStep {
