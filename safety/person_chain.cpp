@@ -309,7 +309,8 @@ void PersonChain::build_candidates(std::size_t c) noexcept {
     // A moved (held/coasting) pixel or a box point can leave the image circle: pull it toward the image centre
     // (lower incidence: toward the robot, the conservative side) until the point itself has a ray. Testing its
     // rounded pixel instead left points just past the rim, which no camera ray could locate: an unlocated person
-    // and invalid evidence (two_crossing, 6.83 s). One that cannot be pulled in stays unlocated (fail closed).
+    // and invalid evidence (two_crossing, 6.83 s); so did a 64-step limit for a track coasting out through the rim
+    // (6.93 s). One that cannot be pulled in stays unlocated (fail closed).
     (void)vision::pull_into_image_circle(rig_.cameras[c].model, px);
     cand.px = px;
     // Feature array, each entry divided by the width the tracker uses for the same feature, so that one unit is

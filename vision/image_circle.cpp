@@ -13,23 +13,23 @@ cv::Mat1b valid_pixel_mask(const Kb4CameraD& camera) {
   return mask;
 }
 
-bool pull_into_image_circle(const Kb4CameraD& camera, Eigen::Vector2d& px, int max_steps) {
-  const auto& kp = camera.params();
-  const Eigen::Vector2d centre(kp.cx, kp.cy);
-  for (int step = 0;; ++step) {
-    const bool in_image = px.x() >= 0.0 && px.y() >= 0.0 && px.x() <= static_cast<double>(camera.width() - 1) &&
-                          px.y() <= static_cast<double>(camera.height() - 1);
-    if (in_image && camera.unproject(px).has_value()) return true;
-    if (step >= max_steps) break;
-    const Eigen::Vector2d to_c = centre - px;
-    const double len = to_c.norm();
-    if (len < 1.0) {
-      px = centre;  // the last partial step
-      continue;
-    }
-    px += to_c / len;
+bool pull_into_image_circle(const Kb4CameraD& camera, Eigen::Vector2d& px) {
+  const auto inside = [&](const Eigen::Vector2d& q) {
+    return q.x() >= 0.0 && q.y() >= 0.0 && q.x() <= static_cast<double>(camera.width() - 1) &&
+           q.y() <= static_cast<double>(camera.height() - 1) && camera.unproject(q).has_value();
+  };
+  if (inside(px)) return true;
+  const Eigen::Vector2d centre(camera.params().cx, camera.params().cy);
+  if (!inside(centre)) return false;
+  // Bisection on the segment centre -> px for the outermost point with a ray (the image circle is star-shaped
+  // around the principal point: the distortion is radially monotonic). Any distance, fixed cost.
+  double lo = 0.0, hi = 1.0;  // lo inside, hi outside
+  for (int i = 0; i < 40; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (inside(centre + mid * (px - centre)) ? lo : hi) = mid;
   }
-  return false;
+  px = centre + lo * (px - centre);
+  return true;
 }
 
 }  // namespace safetyd::vision

@@ -192,19 +192,28 @@ TEST(ImageCircle, PullBringsSubPixelPointsPastTheRimInside) {
   EXPECT_GT(cases, 50);  // the rim crosses many rows with a valid rounded pixel just outside it
 }
 
-TEST(ImageCircle, PullLeavesValidPointsAndReportsHopelessOnes) {
+// two_crossing, 6.93 s: a track coasting out of the view through the rim carried its pixel ~64 px past it,
+// beyond the old 64-step pull. Any distance: the point lands on the edge of the usable image (the rim or the
+// sensor border; half a pixel further out is not usable), on the line to the principal point.
+TEST(ImageCircle, PullLeavesValidPointsAndBringsFarOnesToTheRim) {
   const Kb4CameraD cam = lens185<double>();
+  const auto& p = cam.params();
   Eigen::Vector2d inside(300.25, 200.75);
   ASSERT_TRUE(pull_into_image_circle(cam, inside));
   EXPECT_EQ(inside, Eigen::Vector2d(300.25, 200.75));
-  // 20 px past the rim on the principal point's row: too far for 3 steps, reached with the default.
-  double u = cam.params().cx;
-  while (cam.unproject(Eigen::Vector2d(u, 240.0))) u += 0.01;
-  Eigen::Vector2d far_out(u + 20.0, 240.0);
-  EXPECT_FALSE(pull_into_image_circle(cam, far_out, 3));
-  Eigen::Vector2d far_out2(u + 20.0, 240.0);
-  EXPECT_TRUE(pull_into_image_circle(cam, far_out2));
-  EXPECT_TRUE(cam.unproject(far_out2).has_value());
+  const Eigen::Vector2d c(p.cx, p.cy);
+  const auto usable = [&](const Eigen::Vector2d& q) {  // inside the image and with a ray
+    return q.x() >= 0.0 && q.y() >= 0.0 && q.x() <= 639.0 && q.y() <= 479.0 && cam.unproject(q).has_value();
+  };
+  for (const Eigen::Vector2d& start : {Eigen::Vector2d(600.0, 430.0), Eigen::Vector2d(0.0, 0.0),
+                                      Eigen::Vector2d(639.0, 240.0), Eigen::Vector2d(-500.0, 900.0)}) {
+    Eigen::Vector2d q = start;
+    ASSERT_TRUE(pull_into_image_circle(cam, q)) << start.transpose();
+    EXPECT_TRUE(usable(q)) << start.transpose();
+    const Eigen::Vector2d dir = (start - c).normalized();
+    EXPECT_FALSE(usable(q + 0.5 * dir)) << start.transpose() << " -> " << q.transpose();
+    EXPECT_LT(((q - c).normalized() - dir).norm(), 1e-9);  // on the line to the principal point
+  }
 }
 
 }  // namespace
