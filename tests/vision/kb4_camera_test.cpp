@@ -156,3 +156,65 @@ TEST(ImageCircle, MaskIsTheImageCircleOfA185DegreeLens) {
 
 }  // namespace
 }  // namespace safetyd::vision
+
+namespace safetyd::vision {
+namespace {
+
+// two_crossing, 6.83 s (issue 5): a coasting track's carried pixel (546.3, 388.1) had been pulled until its
+// *rounded* pixel was valid, but the point itself lay just past the rim, so it had no ray, the person could not be
+// located and the chain's evidence was invalid (0x1010). Every point just outside the rim (found from the model,
+// on every row) whose rounded pixel is valid must end inside: unproject succeeds at the returned point.
+TEST(ImageCircle, PullBringsSubPixelPointsPastTheRimInside) {
+  const Kb4CameraD cam = lens185<double>();
+  const auto& p = cam.params();
+  const cv::Mat1b mask = valid_pixel_mask(cam);
+  int cases = 0;
+  for (int v = 0; v < p.height; ++v) {
+    for (const double dir : {-1.0, 1.0}) {
+      // Walk outward along the row from the principal point's column to the first point without a ray.
+      double u = p.cx;
+      const Eigen::Vector2d start(u, v);
+      if (!cam.unproject(start)) continue;
+      while (u > -1.0 && u < p.width && cam.unproject(Eigen::Vector2d(u, v))) u += dir * 0.01;
+      for (double e = 0.0; e < 0.5; e += 0.05) {
+        Eigen::Vector2d q(u + dir * e, v);
+        if (cam.unproject(q)) continue;
+        const long ur = std::lround(q.x());
+        if (ur < 0 || ur >= p.width || mask(v, static_cast<int>(ur)) == 0) continue;  // only the ambiguous case
+        ++cases;
+        const Eigen::Vector2d before = q;
+        ASSERT_TRUE(pull_into_image_circle(cam, q)) << "from " << before.transpose();
+        EXPECT_TRUE(cam.unproject(q).has_value()) << "from " << before.transpose() << " to " << q.transpose();
+        EXPECT_LE((q - before).norm(), 2.0);  // a pixel or two toward the centre, not more
+      }
+    }
+  }
+  EXPECT_GT(cases, 50);  // the rim crosses many rows with a valid rounded pixel just outside it
+}
+
+// two_crossing, 6.93 s: a track coasting out of the view through the rim carried its pixel ~64 px past it,
+// beyond the old 64-step pull. Any distance: the point lands on the edge of the usable image (the rim or the
+// sensor border; half a pixel further out is not usable), on the line to the principal point.
+TEST(ImageCircle, PullLeavesValidPointsAndBringsFarOnesToTheRim) {
+  const Kb4CameraD cam = lens185<double>();
+  const auto& p = cam.params();
+  Eigen::Vector2d inside(300.25, 200.75);
+  ASSERT_TRUE(pull_into_image_circle(cam, inside));
+  EXPECT_EQ(inside, Eigen::Vector2d(300.25, 200.75));
+  const Eigen::Vector2d c(p.cx, p.cy);
+  const auto usable = [&](const Eigen::Vector2d& q) {  // inside the image and with a ray
+    return q.x() >= 0.0 && q.y() >= 0.0 && q.x() <= 639.0 && q.y() <= 479.0 && cam.unproject(q).has_value();
+  };
+  for (const Eigen::Vector2d& start : {Eigen::Vector2d(600.0, 430.0), Eigen::Vector2d(0.0, 0.0),
+                                      Eigen::Vector2d(639.0, 240.0), Eigen::Vector2d(-500.0, 900.0)}) {
+    Eigen::Vector2d q = start;
+    ASSERT_TRUE(pull_into_image_circle(cam, q)) << start.transpose();
+    EXPECT_TRUE(usable(q)) << start.transpose();
+    const Eigen::Vector2d dir = (start - c).normalized();
+    EXPECT_FALSE(usable(q + 0.5 * dir)) << start.transpose() << " -> " << q.transpose();
+    EXPECT_LT(((q - c).normalized() - dir).norm(), 1e-9);  // on the line to the principal point
+  }
+}
+
+}  // namespace
+}  // namespace safetyd::vision
