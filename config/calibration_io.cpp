@@ -210,7 +210,7 @@ const char* filestorage_text_problem(std::string_view text) noexcept {
   const auto last = text.find_last_not_of(" \t\r\n");
   if (first != std::string_view::npos && text[first] == '<' && text[last] != '>') return "XML cut off inside a tag";
   // Its YAML parser does not return on a document marker with text glued to it (`---abc`) followed by further
-  // lines (tests/fuzz/findings). In YAML a marker is `---` alone or followed by a space; OpenCV writes it alone.
+  // lines (tests/fuzz/corpus/fuzz_camera_yaml/regression_glued_marker_hang.yaml). In YAML a marker is `---` alone or followed by a space; OpenCV writes it alone.
   for (std::size_t at = 0; at < text.size();) {
     const std::size_t eol = std::min(text.find('\n', at), text.size());
     const std::string_view line = text.substr(at, eol - at);
