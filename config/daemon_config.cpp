@@ -467,6 +467,9 @@ void read_daemon(Section& s, DaemonSection& d, const CamerasConfig& cams, const 
   }
   d.socket_path = resolve(base_dir, s.str("socket_path", "/run/safetyd/control.sock"));
   d.reset_group = s.str("reset_group", "safetyd-operators");
+  // The marker belongs in the unit's RuntimeDirectory (tmpfs, like the socket): docs/safety.md "Crash-latched restart".
+  d.run_marker = resolve(base_dir, s.str("run_marker", ""));
+  if (d.run_marker.empty()) d.run_marker = d.socket_path + ".running";
   // Empty: no incident clips. The installed config (config/robot.toml) names the unit's StateDirectory.
   d.recorder_folder = resolve(base_dir, s.str("recorder_folder", ""));
   d.recorder_seconds = s.num("recorder_seconds", "s", 5.0, {0.0, 60.0});

@@ -168,6 +168,9 @@ struct DaemonSection {
   std::vector<int> cpu_affinity;  // empty: no pinning
   std::string socket_path = "/run/safetyd/control.sock";
   std::string reset_group = "safetyd-operators";
+  // Crash-latched restart (issue 8): created at start, removed only by a clean shutdown; found at start, the
+  // monitor latches "previous run ended abnormally". Empty in the file: the control socket path + ".running".
+  std::string run_marker;
   std::string recorder_folder;  // incident clips (STOP/FAULT); empty: none
   double recorder_seconds = 5.0;
   Duration status_period{};  // the one-line status print (and STATUS=)

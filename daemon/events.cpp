@@ -48,6 +48,7 @@ const char* cause_text(safety::Cause c) {
     case Cause::kBackgroundRebuild: return "background-rebuild";
     case Cause::kArmReportedFault: return "arm-reported-fault";
     case Cause::kStaleEvidence: return "stale-evidence";
+    case Cause::kPreviousRunAbnormal: return "previous-run-abnormal";
   }
   return "invalid-cause";  // a value outside the enumeration (format_event adds the hex value)
 }

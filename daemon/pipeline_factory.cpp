@@ -126,6 +126,7 @@ class SafetyPipeline final : public Pipeline {
     std::unique_ptr<ArmFeed> arm;  // may be null: no arm status, the monitor keeps the arm stopped
     std::unique_ptr<safety::PersonChain> chain;
     std::unique_ptr<safety::Monitor> monitor;
+    safety::StartCondition start = safety::StartCondition::kClean;  // from the run marker (daemon/run_marker.hpp)
     std::shared_ptr<const config::DaemonConfig> config;  // the checksum is recomputed over its canonical text
     std::uint32_t calibration_checksum = 0;
     bool monotonic_timestamps = true;
@@ -137,7 +138,7 @@ class SafetyPipeline final : public Pipeline {
   };
 
   SafetyPipeline(Parts parts, const MonotonicClock& clock) : p_(std::move(parts)), clock_(clock) {
-    state_ = p_.monitor->initial_state();
+    state_ = p_.monitor->initial_state(p_.start);
     last_.state = safety::SafetyState::kStop;
     last_.cause = safety::Cause::kStartup;
   }
@@ -320,9 +321,11 @@ drivers::can::ProtocolConfig can_protocol(const config::DaemonConfig& cfg) {
 
 Expected<std::unique_ptr<Pipeline>, std::string> make_pipeline(const config::DaemonConfig& cfg,
                                                                const MonotonicClock& clock,
-                                                               drivers::can::CanTransport* arm_link) {
+                                                               drivers::can::CanTransport* arm_link,
+                                                               safety::StartCondition start) {
   const auto& c = cfg.cameras;
   SafetyPipeline::Parts parts;
+  parts.start = start;
   std::string desc;
   vision::StereoRig rig;
   std::string rig_desc;

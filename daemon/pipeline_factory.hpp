@@ -13,14 +13,16 @@
 #include "drivers/can/transport.hpp"
 #include "drivers/gpio/gpio_stop_output.hpp"
 #include "drivers/stop_output.hpp"
+#include "safety/monitor.hpp"
 
 namespace safetyd::daemon {
 
 // `arm_link`: the CAN transport the outputs opened (arm status comes back on it), or null. Without it, a simulated
 // source stands in for the arm controller (SimArmFeed, said so in describe()), and any other source has no arm
-// status at all, so the monitor keeps the arm stopped.
+// status at all, so the monitor keeps the arm stopped. `start`: how the previous run ended (the run marker).
 [[nodiscard]] Expected<std::unique_ptr<Pipeline>, std::string> make_pipeline(
-    const config::DaemonConfig& cfg, const MonotonicClock& clock, drivers::can::CanTransport* arm_link = nullptr);
+    const config::DaemonConfig& cfg, const MonotonicClock& clock, drivers::can::CanTransport* arm_link = nullptr,
+    safety::StartCondition start = safety::StartCondition::kClean);
 
 struct BuiltOutputs {
   std::vector<std::shared_ptr<void>> devices;  // transports and line sets the outputs use; destroyed after them

@@ -96,7 +96,10 @@ void Runtime::pipeline_main() {
     while (resets_.try_pop(rr)) {
       const MonoTime now = clock_.now();
       const ResetOutcome o = pipeline_.reset(now);
-      if (o.accepted) clear_output_fault_.store(true, std::memory_order_release);
+      if (o.accepted) {
+        clear_output_fault_.store(true, std::memory_order_release);
+        reset_accepted_.store(true, std::memory_order_release);
+      }
       Event e;
       e.at = now;
       e.kind = o.accepted ? EventKind::kResetAccepted : EventKind::kResetRefused;
@@ -467,6 +470,7 @@ RunResult Runtime::run() {
   ::close(tick_fd);
   log_.message(result.reason == ExitReason::kFatal ? LogLevel::kError : LogLevel::kInfo,
                std::string("stopped (") + to_string(result.reason) + "): " + result.message);
+  result.reset_accepted = reset_accepted_.load(std::memory_order_acquire);
   return result;
 }
 

@@ -55,6 +55,7 @@ enum class ExitReason { kSignal, kReload, kSourceEnded, kTimeUp, kFatal, kReques
 struct RunResult {
   ExitReason reason = ExitReason::kRequested;
   std::string message;
+  bool reset_accepted = false;  // a reset was accepted during this run (releases the crash latch, run_marker.hpp)
 };
 
 class Runtime {
@@ -106,6 +107,7 @@ class Runtime {
   std::atomic<bool> pipeline_exited_{false};
   std::atomic<int> pipeline_end_{-1};  // PipelineErrc that ended the pipeline thread, -1: running
   std::atomic<bool> clear_output_fault_{false};
+  std::atomic<bool> reset_accepted_{false};
   std::atomic<int> rt_failed_{0};      // 1: pipeline thread, 2: output thread could not get its RT settings
   std::atomic<std::uint64_t> overruns_{0};
   // Output cycle lateness: wake-up time minus the timer's scheduled expiry, 50 us bins (the last one collects

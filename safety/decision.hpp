@@ -53,6 +53,9 @@ enum class Cause : std::uint16_t {
   kBackgroundRebuild = 0x0005,  // SLOW: a camera's background model is rebuilding (within its time limit)
   kArmReportedFault = 0x100F,   // the arm controller reports its own fault state
   kStaleEvidence = 0x1010,      // the perception/stereo result is older than allowed or missing
+  // Crash-latched restart (issue 8): the daemon found its run marker at start (killed, crashed, aborted by the
+  // watchdog). Raised in the first step only; latched until a reset, which automatic restart never replaces.
+  kPreviousRunAbnormal = 0x1011,
 };
 
 struct Decision {

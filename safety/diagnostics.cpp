@@ -57,6 +57,7 @@ const char* cause_message(Cause c) noexcept {
     case Cause::kTrackOverflow: return "more objects than the fixed capacity";
     case Cause::kArmReportedFault: return "the arm controller reports a fault";
     case Cause::kStaleEvidence: return "the perception/stereo result is missing or too old";
+    case Cause::kPreviousRunAbnormal: return "previous run ended abnormally";
   }
   return "unknown cause";
 }

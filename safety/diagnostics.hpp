@@ -22,7 +22,7 @@ namespace safetyd::safety {
 class FaultMask {
  public:
   static constexpr std::uint16_t kFirst = 0x1001;
-  static constexpr std::uint16_t kLast = 0x1010;
+  static constexpr std::uint16_t kLast = 0x1011;
 
   [[nodiscard]] static constexpr bool is_fault(Cause c) noexcept {
     const auto v = static_cast<std::uint16_t>(c);

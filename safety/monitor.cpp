@@ -112,9 +112,11 @@ Expected<Monitor, ValidationError> Monitor::create(const MonitorConfig& cfg) {
   return m;
 }
 
-MonitorState Monitor::initial_state() const noexcept {
+MonitorState Monitor::initial_state(StartCondition start) const noexcept {
   MonitorState s;
   s.fields.active = static_cast<std::uint8_t>(largest_set(cfg_.zones));
+  // Carried by a state that is not initialised yet: the first step raises it (with its event) and latches it.
+  if (start != StartCondition::kClean) s.latched.set(Cause::kPreviousRunAbnormal);
   return s;
 }
 
@@ -140,6 +142,9 @@ StepResult Monitor::step(const MonitorState& prev, const MonitorInputs& in, Mono
   FaultMask faults;
 
   if (!s.initialized) {
+    // Faults handed in at start (initial_state(kAfterAbnormalEnd)) are present in the first step only: raised,
+    // latched and reported like any other fault, then released by a reset once the evidence allows one.
+    faults |= prev.latched;
     s = initial_state();
     s.initialized = true;
     s.started_at = now;

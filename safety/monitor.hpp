@@ -2,7 +2,9 @@
 //
 //   RUN < SLOW < STOP < FAULT (SafetyState, ordered by severity). Every rule below raises a request; the most
 //   severe request wins, ties go to the first listed:
-//     FAULT  a latched fault (diagnostics.hpp); latched until its cause is gone AND a reset is accepted
+//     FAULT  a latched fault (diagnostics.hpp); latched until its cause is gone AND a reset is accepted.
+//            initial_state(StartCondition::kAfterAbnormalEnd) raises kPreviousRunAbnormal in the first step: the
+//            daemon's previous run did not end cleanly, so its restart is latched like any fault (issue 8)
 //     STOP   no complete evidence since start (kStartup)
 //     STOP   a person's distance lower bound inside the protective field (kProtectiveField)
 //     STOP   restart interlock: after a protective stop or a fault, leaving the field does not restart; a reset
@@ -58,6 +60,12 @@ struct MonitorConfig {
 // The worked example of docs/safety.md: two field sets (speed level 0: slow, 1: full speed) sized just above their
 // minimum separation, manual restart, default diagnostics. A starting point for config files and the tests.
 [[nodiscard]] MonitorConfig default_monitor_config();
+
+// How the previous run of the daemon ended, as the daemon's start-up found it.
+enum class StartCondition : std::uint8_t {
+  kClean = 0,             // first start, or the previous run shut down cleanly (and had nothing latched from a crash)
+  kAfterAbnormalEnd = 1,  // the previous run was killed, crashed or aborted: latch kPreviousRunAbnormal
+};
 
 enum class ResetRefusal : std::uint8_t {
   kNone = 0,            // accepted
@@ -122,7 +130,10 @@ class Monitor {
   // a monitor from a configuration that fails any check; the error message prints the numbers.
   [[nodiscard]] static Expected<Monitor, ValidationError> create(const MonitorConfig& cfg);
 
-  [[nodiscard]] MonitorState initial_state() const noexcept;
+  // `start`: how the daemon's previous run ended (the daemon reads its run marker; this stays a pure input). After
+  // an abnormal end the first step raises and latches Cause::kPreviousRunAbnormal: an automatic restart by the
+  // service manager must not resume the arm on its own, only an accepted reset does.
+  [[nodiscard]] MonitorState initial_state(StartCondition start = StartCondition::kClean) const noexcept;
   // `prev` must be a state this monitor produced (initial_state or an earlier step): step() indexes the field
   // sets with it. A state from outside (a replayed log) goes through check_state first.
   [[nodiscard]] StepResult step(const MonitorState& prev, const MonitorInputs& in, MonoTime now) const noexcept;

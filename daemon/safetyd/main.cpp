@@ -14,6 +14,7 @@
 #include "daemon/notifier.hpp"
 #include "daemon/pipeline_factory.hpp"
 #include "daemon/realtime.hpp"
+#include "daemon/run_marker.hpp"
 #include "daemon/runtime.hpp"
 #include "daemon/safety_wiring.hpp"
 #include "safety/monitor.hpp"
@@ -57,12 +58,13 @@ struct Built {
   daemon::BuiltOutputs outputs;
 };
 
-Expected<Built, std::string> build(const config::DaemonConfig& c, const MonotonicClock& clock) {
+Expected<Built, std::string> build(const config::DaemonConfig& c, const MonotonicClock& clock,
+                                   safety::StartCondition start) {
   Built b;
   auto outputs = daemon::make_outputs(c, clock);
   if (!outputs) return unexpected(outputs.error());
   b.outputs = std::move(*outputs);
-  auto p = daemon::make_pipeline(c, clock, b.outputs.can);
+  auto p = daemon::make_pipeline(c, clock, b.outputs.can, start);
   if (!p) return unexpected(p.error());
   b.pipeline = std::move(*p);
   return b;
@@ -87,6 +89,22 @@ int run_daemon(const std::string& path) {
   daemon::SdNotifier notifier;
   SteadyClock clock;
 
+  // Crash-latched restart (issue 8): a marker left by the previous run means it never shut down cleanly (SIGKILL,
+  // crash, watchdog abort). The monitor then starts with "previous run ended abnormally" latched, which only a
+  // reset clears: a restart by systemd must not resume the arm on its own. The path stays the first config's
+  // for the whole process (a reload does not move it).
+  const std::string marker = cfg->daemon.run_marker;
+  auto found = daemon::begin_run(marker);
+  if (!found) {
+    log->message(daemon::LogLevel::kError, "cannot start: " + found.error() + " (a crash could not be latched)");
+    return 1;
+  }
+  bool crash_latched = *found;  // until a reset is accepted
+  if (crash_latched) {
+    log->message(daemon::LogLevel::kWarning, "previous run ended abnormally (run marker " + marker +
+                                                 " found): FAULT latched until a reset");
+  }
+
   for (;;) {
     const config::DaemonConfig& c = *cfg;
     if (c.daemon.mlockall) {
@@ -95,7 +113,8 @@ int run_daemon(const std::string& path) {
         return 1;
       }
     }
-    auto built = build(c, clock);
+    auto built = build(c, clock,
+                       crash_latched ? safety::StartCondition::kAfterAbnormalEnd : safety::StartCondition::kClean);
     if (!built) {
       log->message(daemon::LogLevel::kError, "cannot start: " + built.error());
       return 1;
@@ -142,6 +161,7 @@ int run_daemon(const std::string& path) {
 
     daemon::Runtime runtime(*built->pipeline, outs, n, notifier, *log, clock, std::move(opt));
     const daemon::RunResult r = runtime.run();
+    if (r.reset_accepted) crash_latched = false;
     switch (r.reason) {
       case daemon::ExitReason::kReload:
         log->message(daemon::LogLevel::kInfo, "reloading " + path);
@@ -150,7 +170,17 @@ int run_daemon(const std::string& path) {
       case daemon::ExitReason::kSignal:
       case daemon::ExitReason::kRequested:
       case daemon::ExitReason::kTimeUp:
-      case daemon::ExitReason::kSourceEnded: return 0;
+      case daemon::ExitReason::kSourceEnded:
+        // A clean stop with the crash latch still unreset keeps the marker: stopping and starting again must not
+        // be a way around the reset.
+        if (crash_latched) {
+          log->message(daemon::LogLevel::kWarning,
+                       "run marker " + marker + " kept: the previous abnormal end was not reset");
+        } else if (auto e = daemon::end_run_cleanly(marker); !e) {
+          log->message(daemon::LogLevel::kError, e.error());
+          return 1;
+        }
+        return 0;
       case daemon::ExitReason::kFatal: return 1;
     }
     return 1;

@@ -206,6 +206,53 @@ TEST(MonitorFields, AutomaticRestartNeverClearsAFault) {
                  });
 }
 
+// Crash-latched restart (issue 8): the daemon found its run marker, so the previous run was killed or crashed. The
+// start is latched like a fault: automatic restart (here with no clear time at all) never releases it, a reset
+// with the field clear does.
+TEST(MonitorCrashLatch, AbnormalPreviousRunIsLatchedUntilResetEvenWithAutomaticRestart) {
+  Rig rig(auto_restart(0ms), StartCondition::kAfterAbnormalEnd);
+  run_table(rig, {
+                     {0, nullptr, S::kFault, C::kPreviousRunAbnormal, 5000},
+                     {5010, [](Rig& r) { r.press_reset(); }, S::kRun, C::kNone, {}, accepted()},
+                     {5020, nullptr, S::kRun, C::kNone, 6000},
+                 });
+}
+
+// The same start without the marker: automatic restart releases the start-up stop by itself (the control case).
+TEST(MonitorCrashLatch, CleanPreviousRunStartsWithoutAFault) {
+  Rig rig(auto_restart(0ms), StartCondition::kClean);
+  run_table(rig, {
+                     {0, nullptr, S::kStop, C::kStartup},
+                     {200, nullptr, S::kRun, C::kNone, 1000},
+                 });
+}
+
+TEST(MonitorCrashLatch, ResetIsRefusedWhileSomeoneIsInTheProtectiveField) {
+  Rig rig(auto_restart(0ms), StartCondition::kAfterAbnormalEnd);
+  run_table(rig, {
+                     {0, nullptr, S::kFault, C::kPreviousRunAbnormal},
+                     {100, [](Rig& r) { r.person(1, 1.0); }, S::kFault, C::kPreviousRunAbnormal},
+                     {200, [](Rig& r) { r.press_reset(); }, S::kFault, C::kPreviousRunAbnormal, {},
+                      refused(ResetRefusal::kPersonInField)},
+                     {210, nullptr, S::kFault, C::kPreviousRunAbnormal, 400},
+                     {410, [](Rig& r) { r.nobody(); }, S::kFault, C::kPreviousRunAbnormal, 3000},
+                     {3010, [](Rig& r) { r.press_reset(); }, S::kRun, C::kNone, {}, accepted()},
+                 });
+}
+
+TEST(MonitorCrashLatch, TheFaultIsAnEventOfTheFirstStep) {
+  Rig rig(Rig::make_config(), StartCondition::kAfterAbnormalEnd);
+  run_table(rig, {{0, nullptr, S::kFault, C::kPreviousRunAbnormal}});
+  ASSERT_FALSE(rig.all_events.empty());
+  EXPECT_EQ(rig.all_events[0].kind, EventKind::kFaultRaised);
+  EXPECT_EQ(rig.all_events[0].cause, C::kPreviousRunAbnormal);
+  EXPECT_TRUE(rig.last().latched_faults.test(C::kPreviousRunAbnormal));
+  // Present in the first step only: afterwards nothing is active, so a reset can release it.
+  run_table(rig, {{0, nullptr, S::kFault, C::kPreviousRunAbnormal}});
+  EXPECT_FALSE(rig.last().active_faults.any());
+  EXPECT_STREQ(cause_message(C::kPreviousRunAbnormal), "previous run ended abnormally");
+}
+
 TEST(MonitorFields, MostSevereRequestWins) {
   {
     Rig rig;

@@ -49,8 +49,9 @@ struct ArmSim {
 
 class Rig {
  public:
-  explicit Rig(MonitorConfig cfg = make_config()) : monitor_(make_monitor(cfg)) {
-    state_ = monitor_.initial_state();
+  explicit Rig(MonitorConfig cfg = make_config(), StartCondition start = StartCondition::kClean)
+      : monitor_(make_monitor(cfg)) {
+    state_ = monitor_.initial_state(start);
     cams[1].offset = 5ms;
   }
 
