@@ -110,6 +110,8 @@ if(_hil_safetyd AND _hil_armsim AND _hil_safetyctl)
                      --file ${SAFETYD_ROOT}/systemd/safetyd.sysusers:/usr/lib/sysusers.d/safetyd.conf
                      --file ${SAFETYD_ROOT}/systemd/safetyd.tmpfiles:/usr/lib/tmpfiles.d/safetyd.conf
                      --file ${_g}/safetyd-hil.toml:/etc/safetyd/robot.toml
+                     # Pristine copy: the rows of hil-gpio.sh start from it (earlier rows edit robot.toml).
+                     --file ${_g}/safetyd-hil.toml:/usr/share/hil/safetyd-hil.toml
                      --file ${_g}/hil_walk_in_stop.toml:/etc/safetyd/hil_walk_in_stop.toml)
   # The fault matrix shares one boot: about 10-15 min of guest time on a loaded host (docs/hil.md).
   set_tests_properties(hil.daemon.boot PROPERTIES ENVIRONMENT SAFETYD_HIL_BOOT_TIMEOUT=1400)

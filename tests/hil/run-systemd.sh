@@ -24,7 +24,8 @@ mkdir -p "${ROOT}/etc/hil" "${ROOT}/usr/lib/hil" "${ROOT}/etc/systemd/system/mul
 hil_add_modules "${ROOT}" "${KDIR}"
 install -m 0755 "${HIL_DIR}/guest/hil-checks.sh" "${ROOT}/usr/lib/hil/hil-checks.sh"
 install -m 0755 "${HIL_DIR}/guest/hil-setup.sh" "${ROOT}/usr/bin/hil-setup.sh"
-install -m 0755 "${HIL_DIR}/guest/hil-until" "${HIL_DIR}/guest/hil-safetyd.sh" "${ROOT}/usr/bin/"
+install -m 0755 "${HIL_DIR}/guest/hil-until" "${HIL_DIR}/guest/hil-safetyd.sh" "${HIL_DIR}/guest/hil-gpio.sh" \
+  "${ROOT}/usr/bin/"
 install -m 0644 "${CHECKS}" "${ROOT}/etc/hil/checks"
 install -m 0644 "${HIL_DIR}/guest/hil-checks.service" "${HIL_DIR}/guest/hil-fail.service" \
   "${HIL_DIR}/guest/hil-watchdog-demo.service" "${HIL_DIR}/guest/hil-armsim.service" "${ROOT}/etc/systemd/system/"
