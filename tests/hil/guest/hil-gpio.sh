@@ -25,22 +25,30 @@ daemon_pid() {
 }
 status_field() { safetyctl status 2>/dev/null | awk -v k="$1" '$1 == k { print $2; exit }'; }
 
-# The pristine config, the arm controller commissioned with its checksum (as hil-safetyd.sh armsim_start does),
-# root in the reset group, and the daemon started (READY=1) and brought to RUN: a FAULT latched meanwhile (the
-# marker a previous row's failed start left, or a TCG stall) is reset as an operator would, and said so.
-fresh_start_running() {
+# fresh_start TIMEOUT [ARMSIM_EXTRA]: the pristine config (with the GPIO outputs on when ARMSIM_EXTRA is given: the
+# arm controller then plays the GPIO wiring), the arm controller commissioned with its checksum (as hil-safetyd.sh
+# armsim_start does), root in the reset group, and the daemon started (READY=1). fresh_start_running also brings it
+# to RUN: a FAULT latched meanwhile (the marker a previous row's failed start left, or a TCG stall) is reset as an
+# operator would, and said so.
+fresh_start() {
   systemctl stop "$U" 2>/dev/null || true
   cp "$PRISTINE" "$CONF" || fail "cannot restore the HIL config"
+  if [ -n "${2:-}" ]; then gpio_config; fi
+  if [ -n "${3:-}" ]; then sed -i "s/^scenario = .*/scenario = \"$3\"/" "$CONF"; fi
   id -nG root | grep -qw safetyd-operators || usermod -aG safetyd-operators root || fail "cannot make root an operator"
   out="$(safetyd --check-config "$CONF")" || { echo "$out"; fail "safetyd --check-config failed"; }
   c64="$(echo "$out" | awk '$1 == "checksum" && $2 == "fnv1a64" { print $3 }')"
   c32="$(bash -c "printf '0x%08x' \$(( ($c64 ^ ($c64 >> 32)) & 0xFFFFFFFF ))")"
   mkdir -p /run/hil
-  printf 'HIL_CHECKSUM=%s\nHIL_ARMSIM_EXTRA=\n' "$c32" >/run/hil/armsim.env
+  printf 'HIL_CHECKSUM=%s\nHIL_ARMSIM_EXTRA=%s\n' "$c32" "${2:-}" >/run/hil/armsim.env
   systemctl restart hil-armsim.service || fail "hil-armsim.service did not start"
   hil-until 30 grep -q '"event":"socketcan"' "$TL" || fail "safety-armsim did not open vcan0"
   [ -f "$MARKER" ] && say "run marker present before the start (a previous run did not end cleanly)"
   systemctl start "$U" || fail "start failed"
+  say "daemon started (READY=1), pid $(daemon_pid); arm controller extra options: ${2:-none}"
+}
+fresh_start_running() {
+  fresh_start "$@"
   end=$(( $(up_s) + ${1:-180} ))
   until [ "$(arm_state_now)" = RUNNING ]; do
     [ "$(up_s)" -lt "$end" ] || fail "the arm is not RUNNING within ${1:-180} s (state $(arm_state_now), daemon $(prop StatusText))"
@@ -90,6 +98,145 @@ sigkill_latched() {
     fail "the arm did not run after the reset (daemon $(prop StatusText))"
   tl_since "$m2" | grep -m1 '"event":"command","cmd":"RUN"'
   tl_since "$m2" | grep -m1 '"event":"arm_state","state":"RUNNING"'
+}
+
+# ----------------------------------------------------------------------------------------------------------------
+# GPIO rows: the real libgpiod code of safetyd's dual-channel output on a gpio-sim chip of its own ("safetyd-gpio",
+# 7 lines in the daemon's default order: permission A, permission B, full speed, read-back A, read-back B, EDM,
+# reset), and safety-armsim as the wiring and the contactor on its sim side (--gpio-sim-dir): it feeds each output
+# back to its read-back input and drives the EDM input from its contactor; the arm moves only with the contactor
+# closed, so RUNNING needs both the CAN command and the GPIO permission.
+GCFG=/sys/kernel/config/gpio-sim/safetyd
+gpio_chip() {
+  if [ ! -d "$GCFG" ]; then
+    mkdir "$GCFG" "$GCFG/bank0" || fail "cannot create the gpio-sim chip"
+    echo safetyd-gpio >"$GCFG/bank0/label"
+    echo 7 >"$GCFG/bank0/num_lines"
+    i=0
+    for n in perm-a perm-b full-speed fb-a fb-b edm reset; do
+      mkdir "$GCFG/bank0/line$i"; echo "$n" >"$GCFG/bank0/line$i/name"; i=$((i + 1))
+    done
+    echo 1 >"$GCFG/live" || fail "gpio-sim chip did not go live"
+  fi
+  GCHIP="$(cat "$GCFG/bank0/chip_name")"
+  SIM="/sys/devices/platform/$(cat "$GCFG/dev_name")/$GCHIP"
+  # What the robot's udev rule (systemd/70-safetyd.rules) does: the chip belongs to group safetyd.
+  chgrp safetyd "/dev/$GCHIP" && chmod 0660 "/dev/$GCHIP" || fail "cannot give /dev/$GCHIP to group safetyd"
+  [ -f "$SIM/sim_gpio6/pull" ] || fail "no sim side at $SIM"
+}
+# The daemon's GPIO outputs on, by label; read-back and EDM times scaled for TCG (1 s settle/discrepancy, 3 s EDM:
+# the arm controller's wiring loop runs every 10 ms natively, but TCG stalls it for hundreds of ms).
+gpio_config() {
+  awk '/^\[outputs.gpio\]$/ { print; print "enabled = true"; print "chip = \"safetyd-gpio\"";
+         print "readback_settle_ms = 1000.0"; print "discrepancy_ms = 1000.0"; print "edm_time_ms = 3000.0"; skip = 1; next }
+       skip && /^enabled = / { skip = 0; next } { print }' "$PRISTINE" >"$CONF"
+  grep -q '^chip = "safetyd-gpio"$' "$CONF" || fail "GPIO config edit did not apply"
+}
+WIRING() { echo "--gpio-sim-dir $SIM --gpio-offsets 0,1,2,3,4,5${1:+ $1}"; }
+lv() { cat "$SIM/sim_gpio$1/value"; }
+outs() { echo "perm_a=$(lv 0) perm_b=$(lv 1) full_speed=$(lv 2)"; }
+
+# The two permission outputs follow the daemon's decision: energised while it commands RUN (the arm runs, which it
+# can only do with its contactor closed), de-energised when it stops (the arm controller stopped: no arm status,
+# FAULT arm-status-timeout), and energised again after the arm controller is back and a reset. (Not vcan0 down: a
+# failed CAN send makes the output stage force_stop() every channel, and GpioStopOutput latches that for good, so
+# the GPIO outputs stay off after the reset although the status says RUN: docs/hil.md, "Known problems".)
+gpio_outputs_follow() {
+  gpio_chip
+  fresh_start_running 240 "$(WIRING)"
+  hil-until 10 sh -c "test \"\$(cat $SIM/sim_gpio0/value)\$(cat $SIM/sim_gpio1/value)\" = 11" || fail "RUN but outputs $(outs)"
+  say "RUN: $(outs); arm $(arm_state_now)"
+  grep '"event":"gpio"' "$TL" | tail -n 1
+  systemctl stop hil-armsim.service
+  hil-until 30 sh -c "test \"\$(cat $SIM/sim_gpio0/value)\$(cat $SIM/sim_gpio1/value)\" = 00" ||
+    fail "the daemon is $(prop StatusText) but outputs $(outs)"
+  hil-until 20 sh -c "systemctl show -p StatusText --value $U | grep -qE '^(STOP|FAULT)'" || fail "daemon $(prop StatusText)"
+  say "arm controller stopped: daemon $(prop StatusText); outputs $(outs)"
+  systemctl start hil-armsim.service || fail "hil-armsim.service did not start again"
+  m="$(tl_mark)"
+  end=$(( $(up_s) + 120 ))
+  until [ "$(lv 0)$(lv 1)" = 11 ]; do
+    [ "$(up_s)" -lt "$end" ] || fail "after the resets: daemon $(prop StatusText), outputs $(outs)"
+    safetyctl reset >/tmp/gpio-reset.out 2>&1 && say "reset: $(cat /tmp/gpio-reset.out)"
+    sleep 2
+  done
+  say "after the reset: daemon $(prop StatusText); outputs $(outs)"
+  tl_since "$m" | grep -m1 '"event":"gpio","permitted":true'
+}
+
+# gpio_fault_row NAME ARM_FAULT: the arm controller's wiring has ARM_FAULT from its start; the daemon, started fresh,
+# energises the outputs once it may run (automatic restart, or the operator's reset) and must catch the fault:
+# FAULT with the GPIO output's cause (0x100B output-fault), every output de-energised, the arm never RUNNING.
+gpio_fault_row() {
+  gpio_chip
+  fresh_start 240 "$(WIRING "--arm-fault $2@0")"
+  pid="$(daemon_pid)"; end=$(( $(up_s) + 240 ))
+  # The output stage raises it (not the monitor): the sent state, as systemd's STATUS= shows it.
+  until systemctl show -p StatusText --value "$U" | grep -q '^FAULT (output-fault)'; do
+    [ "$(up_s)" -lt "$end" ] || fail "no output-fault within 240 s (daemon $(prop StatusText), outputs $(outs))"
+    safetyctl reset >/dev/null 2>&1 || true  # releases other latches (start-up, TCG stalls) so it tries to energise
+    sleep 2
+  done
+  journalctl -u "$U" --no-pager | grep "safetyd\[$pid\]: " | grep -iE -m4 "gpio|output|read-back|edm"
+  hil-until 10 sh -c "test \"\$(cat $SIM/sim_gpio0/value)\$(cat $SIM/sim_gpio1/value)\$(cat $SIM/sim_gpio2/value)\" = 000" ||
+    fail "outputs $(outs) after the fault"
+  sleep 3
+  [ "$(lv 0)$(lv 1)$(lv 2)" = 000 ] || fail "outputs $(outs) 3 s after the fault"
+  hil-until 20 sh -c "systemctl show -p StatusText --value $U | grep -q '^FAULT'" || fail "daemon $(prop StatusText)"
+  ! grep -q '"event":"arm_state","state":"RUNNING"' "$TL" || fail "the arm ran with $2"
+  say "$2: daemon $(prop StatusText); outputs $(outs); arm $(arm_state_now)"
+}
+# Read-back contact A stuck at its released level: the daemon's permission A read-back contradicts the command.
+gpio_readback_mismatch() { gpio_fault_row gpio_readback_mismatch feedback_a_stuck; }
+# The contactor never pulls in, so the EDM line stays at "released" while the daemon energises: EDM timeout.
+gpio_edm_stuck() { gpio_fault_row gpio_edm_stuck contactor_welded; }
+
+# A press on the reset line (sim side: pull-up for 1 s, inside the valid 120 ms - 4 s window) releases a latched
+# FAULT only while the field is clear. The scene's person enters 120 s after the daemon's start and stays (a copy of
+# the HIL scene). A SIGKILL first gives a latch that nothing but a reset clears (previous-run-abnormal, sigkill_latched):
+# the press with the field clear is accepted and the outputs energise; with the person in the field the daemon is at
+# STOP, and a press is refused (reset-refused with its reason) and the outputs stay off.
+press_reset_line() {
+  echo pull-up >"$SIM/sim_gpio6/pull"; sleep 1; echo pull-down >"$SIM/sim_gpio6/pull"
+}
+gpio_reset_line() {
+  gpio_chip
+  sed -e 's/^start_s = 400.0$/start_s = 120.0/' -e 's/^  wait_s = 20.0$/  wait_s = 600.0/' \
+    /etc/safetyd/hil_walk_in_stop.toml >/etc/safetyd/hil_gpio_reset.toml
+  grep -q '^start_s = 120.0$' /etc/safetyd/hil_gpio_reset.toml || fail "scene edit did not apply"
+  echo pull-down >"$SIM/sim_gpio6/pull"
+  fresh_start_running 240 "$(WIRING)" hil_gpio_reset.toml
+  pid="$(daemon_pid)"; n0="$(prop NRestarts)"
+  kill -KILL "$pid" || fail "kill failed"
+  hil-until 60 sh -c "test \"\$(systemctl show -p NRestarts --value $U)\" -gt $n0" || fail "systemd did not restart it"
+  hil-until 180 sh -c "test \"\$(systemctl show -p ActiveState --value $U)\" = active" || fail "not active again"
+  pid="$(daemon_pid)"; t0="$(up_s)"
+  hil-until 30 sh -c "systemctl show -p StatusText --value $U | grep -q previous-run-abnormal" || fail "not latched: $(prop StatusText)"
+  say "after SIGKILL: pid $pid, $(prop StatusText), outputs $(outs)"
+  end=$(( $(up_s) + 60 )); ok=
+  while [ "$(up_s)" -lt "$end" ]; do
+    since="$(date +%s)"
+    press_reset_line
+    sleep 2
+    if [ "$(lv 0)$(lv 1)" = 11 ]; then ok=1; break; fi
+    journalctl -u "$U" --since "@$since" --no-pager | grep -m1 'reset-refused' || true
+  done
+  [ -n "$ok" ] || fail "no press on the reset line released the latch within 60 s (daemon $(prop StatusText), outputs $(outs))"
+  journalctl -u "$U" --no-pager | grep "safetyd\[$pid\]: " | grep -m1 'reset-accepted'
+  say "field clear: a press on the reset line released the latch ($(( $(up_s) - t0 )) s after READY=1); outputs $(outs)"
+  # The person comes 120 s after this process's start and stays: protective STOP, outputs off.
+  # (A fault latched meanwhile by a TCG stall also stops; the refusal below then names that reason.)
+  hil-until 240 sh -c "systemctl show -p StatusText --value $U | grep -qE '^(STOP|FAULT) .*, [1-9][0-9]* pe'" ||
+    fail "the daemon did not see the person (daemon $(prop StatusText))"
+  hil-until 10 sh -c "test \"\$(cat $SIM/sim_gpio0/value)\$(cat $SIM/sim_gpio1/value)\" = 00" || fail "STOP but outputs $(outs)"
+  say "person in the field: daemon $(prop StatusText), outputs $(outs)"
+  since="$(date +%s)"
+  press_reset_line
+  hil-until 20 sh -c "journalctl -u $U --since @$since --no-pager | grep -q 'reset-refused'" || fail "the press while occupied was not refused"
+  journalctl -u "$U" --since "@$since" --no-pager | grep -m1 'reset-refused'
+  sleep 3
+  [ "$(lv 0)$(lv 1)" = 00 ] || fail "outputs $(outs) after a press with the person in the field"
+  say "press while occupied refused; daemon $(prop StatusText), outputs $(outs)"
 }
 
 "$@"
