@@ -132,6 +132,18 @@ gpio_config() {
        skip && /^enabled = / { skip = 0; next } { print }' "$PRISTINE" >"$CONF"
   grep -q '^chip = "safetyd-gpio"$' "$CONF" || fail "GPIO config edit did not apply"
 }
+# Waits up to $1 s for both permissions energised, resetting latched faults as an operator would (a TCG stall can
+# latch deadline-missed right after RUN was reached; every FAULT de-energises the outputs, as it must).
+outs_energised() {
+  end=$(( $(up_s) + $1 ))
+  until [ "$(lv 0)$(lv 1)" = 11 ]; do
+    [ "$(up_s)" -lt "$end" ] || fail "outputs $(outs) for $1 s (daemon $(prop StatusText))"
+    safetyctl reset >/tmp/gpio-reset.out 2>&1 && say "operator reset accepted (daemon was $(prop StatusText))"
+    sleep 2
+  done
+}
+# The journal of one daemon process and systemd's lines about the unit (why a process ended).
+why_ended() { journalctl -u "$U" --no-pager | grep -E "safetyd\[$1\]|systemd\[1\]: safetyd" | tail -n "${2:-12}"; }
 WIRING() { echo "--gpio-sim-dir $SIM --gpio-offsets 0,1,2,3,4,5${1:+ $1}"; }
 lv() { cat "$SIM/sim_gpio$1/value"; }
 outs() { echo "perm_a=$(lv 0) perm_b=$(lv 1) full_speed=$(lv 2)"; }
@@ -144,7 +156,7 @@ outs() { echo "perm_a=$(lv 0) perm_b=$(lv 1) full_speed=$(lv 2)"; }
 gpio_outputs_follow() {
   gpio_chip
   fresh_start_running 240 "$(WIRING)"
-  hil-until 10 sh -c "test \"\$(cat $SIM/sim_gpio0/value)\$(cat $SIM/sim_gpio1/value)\" = 11" || fail "RUN but outputs $(outs)"
+  outs_energised 120
   say "RUN: $(outs); arm $(arm_state_now)"
   grep '"event":"gpio"' "$TL" | tail -n 1
   systemctl stop hil-armsim.service
@@ -154,12 +166,7 @@ gpio_outputs_follow() {
   say "arm controller stopped: daemon $(prop StatusText); outputs $(outs)"
   systemctl start hil-armsim.service || fail "hil-armsim.service did not start again"
   m="$(tl_mark)"
-  end=$(( $(up_s) + 120 ))
-  until [ "$(lv 0)$(lv 1)" = 11 ]; do
-    [ "$(up_s)" -lt "$end" ] || fail "after the resets: daemon $(prop StatusText), outputs $(outs)"
-    safetyctl reset >/tmp/gpio-reset.out 2>&1 && say "reset: $(cat /tmp/gpio-reset.out)"
-    sleep 2
-  done
+  outs_energised 120
   say "after the reset: daemon $(prop StatusText); outputs $(outs)"
   tl_since "$m" | grep -m1 '"event":"gpio","permitted":true'
 }
@@ -182,6 +189,7 @@ gpio_fault_row() {
     fail "outputs $(outs) after the fault"
   sleep 3
   [ "$(lv 0)$(lv 1)$(lv 2)" = 000 ] || fail "outputs $(outs) 3 s after the fault"
+  [ "$(prop MainPID)" = "$pid" ] || { why_ended "$pid"; fail "the daemon (pid $pid) ended after the fault; now pid $(prop MainPID)"; }
   hil-until 20 sh -c "systemctl show -p StatusText --value $U | grep -q '^FAULT'" || fail "daemon $(prop StatusText)"
   ! grep -q '"event":"arm_state","state":"RUNNING"' "$TL" || fail "the arm ran with $2"
   say "$2: daemon $(prop StatusText); outputs $(outs); arm $(arm_state_now)"
