@@ -149,31 +149,39 @@ lv() { cat "$SIM/sim_gpio$1/value"; }
 outs() { echo "perm_a=$(lv 0) perm_b=$(lv 1) full_speed=$(lv 2)"; }
 
 # The two permission outputs follow the daemon's decision: energised while it commands RUN (the arm runs, which it
-# can only do with its contactor closed), de-energised when it stops (the arm controller stopped: no arm status,
-# FAULT arm-status-timeout), and energised again after the arm controller is back and a reset. (Not vcan0 down: a
-# failed CAN send makes the output stage force_stop() every channel, and GpioStopOutput latches that for good, so
-# the GPIO outputs stay off after the reset although the status says RUN: docs/hil.md, "Known problems".)
+# can only do with its contactor closed), de-energised for the protective STOP when the scene's person walks in
+# (a copy of the HIL scene: in 120 s after the start, 10 s at the closest point, out again), and energised again by
+# the automatic restart once the field is clear. The stop is the daemon's own decision with the wiring intact: not
+# vcan0 down (a failed CAN send makes the output stage force_stop() every channel, and GpioStopOutput latches that
+# for good: docs/hil.md, known problem) and not the arm controller stopped (its wiring then holds the read-backs
+# energised, a read-back mismatch, correctly).
 gpio_outputs_follow() {
   gpio_chip
-  fresh_start_running 240 "$(WIRING)"
-  outs_energised 120
+  sed -e 's/^start_s = 400.0$/start_s = 120.0/' -e 's/^  wait_s = 20.0$/  wait_s = 10.0/' \
+    /etc/safetyd/hil_walk_in_stop.toml >/etc/safetyd/hil_gpio_follow.toml
+  grep -q '^start_s = 120.0$' /etc/safetyd/hil_gpio_follow.toml || fail "scene edit did not apply"
+  fresh_start_running 110 "$(WIRING)" hil_gpio_follow.toml
+  t0="$(up_s)"
+  outs_energised 100
   say "RUN: $(outs); arm $(arm_state_now)"
   grep '"event":"gpio"' "$TL" | tail -n 1
-  systemctl stop hil-armsim.service
-  hil-until 30 sh -c "test \"\$(cat $SIM/sim_gpio0/value)\$(cat $SIM/sim_gpio1/value)\" = 00" ||
-    fail "the daemon is $(prop StatusText) but outputs $(outs)"
-  hil-until 20 sh -c "systemctl show -p StatusText --value $U | grep -qE '^(STOP|FAULT)'" || fail "daemon $(prop StatusText)"
-  say "arm controller stopped: daemon $(prop StatusText); outputs $(outs)"
-  systemctl start hil-armsim.service || fail "hil-armsim.service did not start again"
   m="$(tl_mark)"
-  outs_energised 120
-  say "after the reset: daemon $(prop StatusText); outputs $(outs)"
-  tl_since "$m" | grep -m1 '"event":"gpio","permitted":true'
+  # (FAULT with the person seen also counts: a TCG stall may latch one at the same time; it stops just the same.)
+  hil-until 200 sh -c "systemctl show -p StatusText --value $U | grep -qE '^(STOP \(protective-field\)|FAULT .*, [1-9][0-9]* pe)'" ||
+    fail "no protective stop for the person (daemon $(prop StatusText), outputs $(outs))"
+  hil-until 10 sh -c "test \"\$(cat $SIM/sim_gpio0/value)\$(cat $SIM/sim_gpio1/value)\" = 00" ||
+    fail "protective STOP but outputs $(outs)"
+  say "person in the field: daemon $(prop StatusText); outputs $(outs)"
+  # The person leaves after 10 s; automatic restart (2 s clear time) energises again. A TCG fault latched
+  # meanwhile is reset as an operator would (said so).
+  outs_energised 180
+  say "field clear again: daemon $(prop StatusText); outputs $(outs)"
+  tl_since "$m" | grep '"event":"gpio"' | head -n 4
 }
 
 # gpio_fault_row NAME ARM_FAULT: the arm controller's wiring has ARM_FAULT from its start; the daemon, started fresh,
 # energises the outputs once it may run (automatic restart, or the operator's reset) and must catch the fault:
-# FAULT with the GPIO output's cause (0x100B output-fault), every output de-energised, the arm never RUNNING.
+# FAULT with the GPIO output's cause (0x100B output-fault), every output de-energised, the arm STOPPED.
 gpio_fault_row() {
   gpio_chip
   fresh_start 240 "$(WIRING "--arm-fault $2@0")"
@@ -191,8 +199,10 @@ gpio_fault_row() {
   [ "$(lv 0)$(lv 1)$(lv 2)" = 000 ] || fail "outputs $(outs) 3 s after the fault"
   [ "$(prop MainPID)" = "$pid" ] || { why_ended "$pid"; fail "the daemon (pid $pid) ended after the fault; now pid $(prop MainPID)"; }
   hil-until 20 sh -c "systemctl show -p StatusText --value $U | grep -q '^FAULT'" || fail "daemon $(prop StatusText)"
-  ! grep -q '"event":"arm_state","state":"RUNNING"' "$TL" || fail "the arm ran with $2"
-  say "$2: daemon $(prop StatusText); outputs $(outs); arm $(arm_state_now)"
+  # A read-back fault is only seen once energised (after the settle time), so the arm may have started: it must be
+  # STOPPED now. (With the contactor that never pulls in it cannot have run at all.)
+  hil-until 10 sh -c "grep '\"event\":\"arm_state\"' $TL | tail -n 1 | grep -q STOPPED" || fail "the arm is $(arm_state_now)"
+  say "$2: daemon $(prop StatusText); outputs $(outs); arm $(arm_state_now) (RUNNING before: $(grep -c '"state":"RUNNING"' "$TL") times)"
 }
 # Read-back contact A stuck at its released level: the daemon's permission A read-back contradicts the command.
 gpio_readback_mismatch() { gpio_fault_row gpio_readback_mismatch feedback_a_stuck; }
