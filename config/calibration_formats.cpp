@@ -867,7 +867,13 @@ Expected<KalibrCamchain, ConfigError> parse_kalibr_camchain(const std::string& t
     if (const YNode* t = cam.get("cam_overlaps")) {
       auto v = acc.numbers(*t, pre + "cam_overlaps", 0);
       if (!v) return unexpected(v.error());
-      for (double d : *v) kc.cam_overlaps.push_back(static_cast<int>(d));
+      for (double d : *v) {
+        // Camera indices: a small non-negative integer; anything else (3.3e88 from the fuzzer) is refused, not cast.
+        if (!(d >= 0.0 && d <= 64.0 && d == std::floor(d)))
+          return unexpected(acc.error(*t, pre + "cam_overlaps", ConfigErrc::kBadValue,
+                                      "camera indices must be integers in [0, 64]"));
+        kc.cam_overlaps.push_back(static_cast<int>(d));
+      }
     }
     chain.cameras.push_back(std::move(kc));
   }

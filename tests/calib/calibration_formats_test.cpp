@@ -197,6 +197,18 @@ TEST(KalibrCamchain, ReadsTheCamchainLayout) {
   EXPECT_EQ(c1.cam_overlaps[0], 0);
 }
 
+TEST(KalibrCamchain, CameraOverlapsMustBeSmallIntegers) {
+  // Fuzz finding (fuzz_kalibr_camchain long run): cam_overlaps [3.3e88] was cast to int (undefined behaviour).
+  for (const char* bad : {"[3.33e88]", "[-1]", "[0.5]", "[.nan]"}) {
+    std::string text = kKalibrText;
+    text.replace(text.find("[1]"), 3, bad);
+    const auto r = parse_kalibr_camchain(text, "camchain.yaml");
+    ASSERT_FALSE(r) << bad;
+    EXPECT_EQ(r.error().key, "cam0.cam_overlaps") << bad << ": " << r.error().to_string();
+    EXPECT_EQ(r.error().line, 2) << bad;
+  }
+}
+
 TEST(KalibrCamchain, RoundTripIsLossless) {
   KalibrCamchain chain;
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
