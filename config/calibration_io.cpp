@@ -86,10 +86,11 @@ Expected<LoadedCamera, ConfigError> load_impl(const YamlNode& root, const std::s
     }
     const YamlNode* nr = n->find("rows");
     const YamlNode* nc = n->find("cols");
-    const auto r = nr ? nr->as_int() : std::nullopt;
-    const auto c = nc ? nc->as_int() : std::nullopt;
-    const bool straight = r && c && *r == rows && *c == cols;
-    const bool transposed = allow_transpose && r && c && *r == cols && *c == rows;
+    // -1 for missing or not an integer (plain values: GCC's -O1 maybe-uninitialized misfires on optionals here).
+    const long long r = nr != nullptr ? nr->as_int().value_or(-1) : -1;
+    const long long c = nc != nullptr ? nc->as_int().value_or(-1) : -1;
+    const bool straight = r == rows && c == cols;
+    const bool transposed = allow_transpose && r == cols && c == rows;
     if (!straight && !transposed) {
       return unexpected(at_line(make_error(path, ConfigErrc::kBadValue, key,
                                            "expected a " + std::to_string(rows) + "x" + std::to_string(cols) +

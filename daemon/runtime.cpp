@@ -471,6 +471,8 @@ RunResult Runtime::run() {
   log_.message(result.reason == ExitReason::kFatal ? LogLevel::kError : LogLevel::kInfo,
                std::string("stopped (") + to_string(result.reason) + "): " + result.message);
   result.reset_accepted = reset_accepted_.load(std::memory_order_acquire);
+  result.fault_at_exit = shared_.decided_state.load(std::memory_order_relaxed) ==
+                         static_cast<std::uint8_t>(safety::SafetyState::kFault);
   return result;
 }
 

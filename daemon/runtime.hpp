@@ -56,6 +56,7 @@ struct RunResult {
   ExitReason reason = ExitReason::kRequested;
   std::string message;
   bool reset_accepted = false;  // a reset was accepted during this run (releases the crash latch, run_marker.hpp)
+  bool fault_at_exit = false;   // the last decision was FAULT (a latched fault not yet reset)
 };
 
 class Runtime {

@@ -164,6 +164,13 @@ int run_daemon(const std::string& path) {
     if (r.reset_accepted) crash_latched = false;
     switch (r.reason) {
       case daemon::ExitReason::kReload:
+        // The new monitor starts from its initial state: without this, a reload would clear a latched fault
+        // without a reset (with automatic restart the arm would run again once the field is clear).
+        if (r.fault_at_exit) {
+          crash_latched = true;
+          log->message(daemon::LogLevel::kWarning,
+                       "reload while a fault is latched: the new configuration starts latched (0x1011) until a reset");
+        }
         log->message(daemon::LogLevel::kInfo, "reloading " + path);
         cfg = next;
         continue;

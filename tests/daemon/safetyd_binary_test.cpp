@@ -424,10 +424,11 @@ TEST_F(SafetydBinary, SighupKeepsTheOldConfigWhenTheNewOneIsInvalid) {
 // Crash-latched restart (issue 8). A simulated empty room with automatic restart. After SIGKILL the run marker stays, and the next start is FAULT "previous run ended abnormally" with the
 // field clear, longer than the automatic restart's clear time; a clean stop without a reset keeps the marker (a
 // stop and start is no way around the reset); after `safetyctl reset` the arm runs, and a clean stop removes it.
-TEST_F(SafetydBinary, ASigkilledRunLatchesTheNextStartUntilAReset) {
-  std::ofstream(dir_ / "scene.toml") << "version = 1\nname = \"empty\"\nseed = 5\nduration_s = 3600\nfps = 5.0\n"
-                                     << "[rig.intrinsics]\nwidth = 160\nheight = 120\nfx = 40.0\nfy = 40.0\n"
-                                     << "cx = 79.5\ncy = 59.5\n";
+// An empty simulated room (plus `scene_extra`) at 5 fps with automatic restart, for the latch tests.
+std::string latch_test_config(const fs::path& dir, const std::string& scene_extra) {
+  std::ofstream(dir / "scene.toml") << "version = 1\nname = \"empty\"\nseed = 5\nduration_s = 3600\nfps = 5.0\n"
+                                    << "[rig.intrinsics]\nwidth = 160\nheight = 120\nfx = 40.0\nfy = 40.0\n"
+                                    << "cx = 79.5\ncy = 59.5\n" << scene_extra;
   const group* g = ::getgrgid(::getgid());
   std::ostringstream c;
   // 5 fps and generous deadlines: under ASan on a loaded host 10 fps reached only 6 fps (camera timeouts). Field
@@ -445,9 +446,13 @@ TEST_F(SafetydBinary, ASigkilledRunLatchesTheNextStartUntilAReset) {
     << "[[zones.field_set]]\nname = \"reduced\"\nspeed_level = 0\nprotective_m = 2.6\nwarning_m = 3.4\n"
     << "[[zones.field_set]]\nname = \"full\"\nspeed_level = 1\nprotective_m = 3.5\nwarning_m = 4.3\n"
     << "[outputs]\nstdout = true\n[diagnostics]\ncamera_timeout_ms = 480.0\n"
-    << "[daemon]\nsocket_path = \"" << (dir_ / "ctl.sock").string() << "\"\nrun_marker = \"running\"\n"
+    << "[daemon]\nsocket_path = \"" << (dir / "ctl.sock").string() << "\"\nrun_marker = \"running\"\n"
     << "reset_group = \"" << (g != nullptr ? g->gr_name : "root") << "\"\nstatus_period_ms = 200.0\n";
-  const fs::path cfg = write_config(c.str());
+  return c.str();
+}
+
+TEST_F(SafetydBinary, ASigkilledRunLatchesTheNextStartUntilAReset) {
+  const fs::path cfg = write_config(latch_test_config(dir_, ""));
   const fs::path marker = dir_ / "running";  // relative paths resolve against the config's folder
   const std::string ctl = (dir_ / "ctl.sock").string();
   std::string out, err;
@@ -512,6 +517,56 @@ TEST_F(SafetydBinary, ASigkilledRunLatchesTheNextStartUntilAReset) {
     EXPECT_EQ(d.code(), 0) << slurp(dir_ / "d.err");
   }
   EXPECT_FALSE(fs::exists(marker)) << "a clean stop after the reset kept the marker";
+}
+
+// A reload (SIGHUP) builds a new monitor from its initial state. While a fault is latched that must not clear it:
+// the new configuration starts latched (0x1011) and, with automatic restart and the field clear, stays FAULT
+// until a reset. The scene covers camera 0 for 2 s (a latched FAULT, 0x1003) after the first RUN.
+TEST_F(SafetydBinary, AReloadWhileAFaultIsLatchedKeepsItLatchedUntilAReset) {
+  const std::string cover = "[[camera_fault]]\ncamera = 0\nkind = \"cover\"\nstart_s = 12\nend_s = 14\n";
+  const fs::path cfg = write_config(latch_test_config(dir_, cover));
+  const std::string ctl = (dir_ / "ctl.sock").string();
+  std::string out, err;
+  const auto status_has = [&](const std::string& what) {
+    return run({SAFETYCTL_BINARY, "--socket", ctl, "status"}, dir_, out, err) == 0 && out.find(what) != std::string::npos;
+  };
+  Proc p;
+  spawn(p, {SAFETYD_BINARY, "--config", cfg.string()}, dir_ / "d.out", dir_ / "d.err");
+  // A latched FAULT: the cover's, or one a slow host latched before it (either serves).
+  ASSERT_TRUE(wait_until([&] { return status_has("decided_state FAULT\n"); }, 120s)) << out << slurp(dir_ / "d.err");
+  const std::size_t at = out.find("config_checksum ");
+  ASSERT_NE(at, std::string::npos);
+  const std::string sum_before = out.substr(at, 35);
+
+  // A valid, different configuration (another status period), loaded while the FAULT is latched.
+  std::string text = latch_test_config(dir_, cover);
+  text.replace(text.find("status_period_ms = 200.0"), 24, "status_period_ms = 250.0");
+  std::ofstream(cfg) << text;
+  ASSERT_EQ(::kill(p.pid, SIGHUP), 0);
+  ASSERT_TRUE(wait_until([&] { return status_has("ready yes\n") && out.find(sum_before) == std::string::npos; }, 90s))
+      << out << slurp(dir_ / "d.err");
+  EXPECT_NE(slurp(dir_ / "d.err").find("reload while a fault is latched"), std::string::npos) << slurp(dir_ / "d.err");
+  // Longer than the 2 s automatic restart clear time and the 0.5 s minimum stop time: never RUN or SLOW.
+  const auto hold_until = std::chrono::steady_clock::now() + 6s;
+  while (std::chrono::steady_clock::now() < hold_until) {
+    ASSERT_EQ(run({SAFETYCTL_BINARY, "--socket", ctl, "status"}, dir_, out, err), 0) << err;
+    EXPECT_NE(out.find("decided_state FAULT\ndecided_cause previous-run-abnormal\n"), std::string::npos) << out;
+    EXPECT_EQ(out.find("state RUN\n"), std::string::npos) << out;
+    EXPECT_EQ(out.find("state SLOW\n"), std::string::npos) << out;
+    std::this_thread::sleep_for(200ms);
+  }
+  // A reset releases it (repeated: the new run's scene covers the camera again at 12 s).
+  ASSERT_TRUE(wait_until(
+      [&] {
+        if (status_has("state RUN\n")) return true;
+        (void)run({SAFETYCTL_BINARY, "--socket", ctl, "reset"}, dir_, out, err);
+        return false;
+      },
+      120s))
+      << out << slurp(dir_ / "d.err");
+  ASSERT_EQ(::kill(p.pid, SIGTERM), 0);
+  ASSERT_TRUE(p.wait_exit());
+  EXPECT_EQ(p.code(), 0) << slurp(dir_ / "d.err");
 }
 
 }  // namespace
