@@ -421,9 +421,6 @@ TEST_F(SafetydBinary, SighupKeepsTheOldConfigWhenTheNewOneIsInvalid) {
   EXPECT_EQ(p.code(), 0);
 }
 
-// Crash-latched restart (issue 8). A simulated empty room with automatic restart. After SIGKILL the run marker stays, and the next start is FAULT "previous run ended abnormally" with the
-// field clear, longer than the automatic restart's clear time; a clean stop without a reset keeps the marker (a
-// stop and start is no way around the reset); after `safetyctl reset` the arm runs, and a clean stop removes it.
 // An empty simulated room (plus `scene_extra`) at 5 fps with automatic restart, for the latch tests.
 std::string latch_test_config(const fs::path& dir, const std::string& scene_extra) {
   std::ofstream(dir / "scene.toml") << "version = 1\nname = \"empty\"\nseed = 5\nduration_s = 3600\nfps = 5.0\n"
@@ -451,6 +448,9 @@ std::string latch_test_config(const fs::path& dir, const std::string& scene_extr
   return c.str();
 }
 
+// Crash-latched restart (issue 8). A simulated empty room with automatic restart. After SIGKILL the run marker stays, and the next start is FAULT "previous run ended abnormally" with the
+// field clear, longer than the automatic restart's clear time; a clean stop without a reset keeps the marker (a
+// stop and start is no way around the reset); after `safetyctl reset` the arm runs, and a clean stop removes it.
 TEST_F(SafetydBinary, ASigkilledRunLatchesTheNextStartUntilAReset) {
   const fs::path cfg = write_config(latch_test_config(dir_, ""));
   const fs::path marker = dir_ / "running";  // relative paths resolve against the config's folder
