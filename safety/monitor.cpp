@@ -120,22 +120,27 @@ MonitorState Monitor::initial_state(StartCondition start) const noexcept {
   return s;
 }
 
+namespace {
+// The only parts of a state that index the configuration: the active and the pending field set.
+bool fields_exist(const ZoneConfig& zones, const FieldSetSelection& f) noexcept {
+  const auto n = static_cast<std::int16_t>(zones.sets.size());
+  return f.active < n && f.pending >= -1 && f.pending < n;
+}
+}  // namespace
+
 Expected<void, ValidationError> Monitor::check_state(const MonitorState& s) const {
+  if (fields_exist(cfg_.zones, s.fields)) return {};
   const auto n = cfg_.zones.sets.size();
   if (s.fields.active >= n)
     return unexpected(ValidationError{format_message("active field set %u does not exist (%zu sets)",
                                                      static_cast<unsigned>(s.fields.active), n)});
-  if (s.fields.pending < -1 || s.fields.pending >= static_cast<std::int16_t>(n))
-    return unexpected(ValidationError{format_message("pending field set %d does not exist (%zu sets)",
-                                                     static_cast<int>(s.fields.pending), n)});
-  return {};
+  return unexpected(ValidationError{format_message("pending field set %d does not exist (%zu sets)",
+                                                   static_cast<int>(s.fields.pending), n)});
 }
 
 StepResult Monitor::step(const MonitorState& prev, const MonitorInputs& in, MonoTime now) const noexcept {
   // A state this monitor did not produce is a bug in the caller (replay checks with check_state first).
-  SAFETYD_ENFORCE(prev.fields.active < cfg_.zones.sets.size() && prev.fields.pending >= -1 &&
-                      prev.fields.pending < static_cast<std::int16_t>(cfg_.zones.sets.size()),
-                  "monitor state names a field set that does not exist");
+  SAFETYD_ENFORCE(fields_exist(cfg_.zones, prev.fields), "monitor state names a field set that does not exist");
   StepResult r;
   EventSink events(r, now);
   MonitorState s = prev;

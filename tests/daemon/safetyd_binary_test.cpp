@@ -448,33 +448,51 @@ std::string latch_test_config(const fs::path& dir, const std::string& scene_extr
   return c.str();
 }
 
+// safetyctl on the latch tests' daemon socket: status checks, operator resets, and the latched hold.
+struct LatchControl {
+  fs::path dir;
+  std::string out, err;
+  std::string socket() const { return (dir / "ctl.sock").string(); }
+  bool status_has(const std::string& what) {
+    return run({SAFETYCTL_BINARY, "--socket", socket(), "status"}, dir, out, err) == 0 &&
+           out.find(what) != std::string::npos;
+  }
+  // RUN, with operator resets for faults a slow host latches meanwhile (camera timeouts under ASan): fail closed.
+  bool run_with_resets() {
+    return wait_until(
+        [&] {
+          if (status_has("state RUN\n")) return true;
+          (void)run({SAFETYCTL_BINARY, "--socket", socket(), "reset"}, dir, out, err);
+          return false;
+        },
+        120s);
+  }
+  // For `d`, at every poll: the decision is the latched 0x1011 and nothing but STOP/FAULT goes out (a
+  // stale-decision STOP on a slow host is allowed).
+  void expect_held_latched(std::chrono::seconds d) {
+    const auto hold_until = std::chrono::steady_clock::now() + d;
+    while (std::chrono::steady_clock::now() < hold_until) {
+      ASSERT_EQ(run({SAFETYCTL_BINARY, "--socket", socket(), "status"}, dir, out, err), 0) << err;
+      EXPECT_NE(out.find("decided_state FAULT\ndecided_cause previous-run-abnormal\n"), std::string::npos) << out;
+      EXPECT_EQ(out.find("state RUN\n"), std::string::npos) << out;
+      EXPECT_EQ(out.find("state SLOW\n"), std::string::npos) << out;
+      std::this_thread::sleep_for(200ms);
+    }
+  }
+};
+
 // Crash-latched restart (issue 8). A simulated empty room with automatic restart. After SIGKILL the run marker stays, and the next start is FAULT "previous run ended abnormally" with the
 // field clear, longer than the automatic restart's clear time; a clean stop without a reset keeps the marker (a
 // stop and start is no way around the reset); after `safetyctl reset` the arm runs, and a clean stop removes it.
 TEST_F(SafetydBinary, ASigkilledRunLatchesTheNextStartUntilAReset) {
   const fs::path cfg = write_config(latch_test_config(dir_, ""));
   const fs::path marker = dir_ / "running";  // relative paths resolve against the config's folder
-  const std::string ctl = (dir_ / "ctl.sock").string();
-  std::string out, err;
-  const auto status_has = [&](const std::string& what) {
-    return run({SAFETYCTL_BINARY, "--socket", ctl, "status"}, dir_, out, err) == 0 && out.find(what) != std::string::npos;
-  };
-
-  // RUN, with operator resets for faults a slow host latches meanwhile (camera timeouts under ASan): fail closed.
-  const auto run_with_resets = [&] {
-    return wait_until(
-        [&] {
-          if (status_has("state RUN\n")) return true;
-          (void)run({SAFETYCTL_BINARY, "--socket", ctl, "reset"}, dir_, out, err);
-          return false;
-        },
-        120s);
-  };
+  LatchControl ctl{dir_, {}, {}};
 
   {  // First start: no marker; the daemon reaches RUN and creates it.
     Proc a;
     spawn(a, {SAFETYD_BINARY, "--config", cfg.string()}, dir_ / "a.out", dir_ / "a.err");
-    ASSERT_TRUE(run_with_resets()) << out << slurp(dir_ / "a.err");
+    ASSERT_TRUE(ctl.run_with_resets()) << ctl.out << slurp(dir_ / "a.err");
     EXPECT_TRUE(fs::exists(marker));
     ASSERT_EQ(::kill(a.pid, SIGKILL), 0);
     ASSERT_TRUE(a.wait_exit());
@@ -484,20 +502,12 @@ TEST_F(SafetydBinary, ASigkilledRunLatchesTheNextStartUntilAReset) {
   {  // After the kill: latched, however long the field stays clear; a clean stop without a reset keeps the marker.
     Proc b;
     spawn(b, {SAFETYD_BINARY, "--config", cfg.string()}, dir_ / "b.out", dir_ / "b.err");
-    ASSERT_TRUE(wait_until([&] { return status_has("cause previous-run-abnormal\n"); }, 90s))
-        << out << slurp(dir_ / "b.err");
+    ASSERT_TRUE(wait_until([&] { return ctl.status_has("cause previous-run-abnormal\n"); }, 90s))
+        << ctl.out << slurp(dir_ / "b.err");
     // Until the start is complete (the evidence, the minimum stop time and the 2 s clear time all over), and then
     // 3 s more: never RUN.
-    ASSERT_TRUE(wait_until([&] { return status_has("ready yes\n"); }, 90s)) << out;
-    const auto hold_until = std::chrono::steady_clock::now() + 6s;
-    while (std::chrono::steady_clock::now() < hold_until) {
-      ASSERT_EQ(run({SAFETYCTL_BINARY, "--socket", ctl, "status"}, dir_, out, err), 0) << err;
-      // The decision is the latched fault; what went out may also be a stale-decision STOP on a slow host.
-      EXPECT_NE(out.find("decided_state FAULT\ndecided_cause previous-run-abnormal\n"), std::string::npos) << out;
-      EXPECT_EQ(out.find("state RUN\n"), std::string::npos) << out;
-      EXPECT_EQ(out.find("state SLOW\n"), std::string::npos) << out;
-      std::this_thread::sleep_for(200ms);
-    }
+    ASSERT_TRUE(wait_until([&] { return ctl.status_has("ready yes\n"); }, 90s)) << ctl.out;
+    ctl.expect_held_latched(6s);
     ASSERT_EQ(::kill(b.pid, SIGTERM), 0);
     ASSERT_TRUE(b.wait_exit());
     EXPECT_EQ(b.code(), 0) << slurp(dir_ / "b.err");
@@ -508,10 +518,10 @@ TEST_F(SafetydBinary, ASigkilledRunLatchesTheNextStartUntilAReset) {
   {  // Still latched; a reset releases it once the field is seen clear, and a clean stop then removes the marker.
     Proc d;
     spawn(d, {SAFETYD_BINARY, "--config", cfg.string()}, dir_ / "d.out", dir_ / "d.err");
-    ASSERT_TRUE(wait_until([&] { return status_has("cause previous-run-abnormal\n"); }, 90s))
-        << out << slurp(dir_ / "d.err");
+    ASSERT_TRUE(wait_until([&] { return ctl.status_has("cause previous-run-abnormal\n"); }, 90s))
+        << ctl.out << slurp(dir_ / "d.err");
     EXPECT_EQ(slurp(dir_ / "d.out").find("state=RUN"), std::string::npos);
-    ASSERT_TRUE(run_with_resets()) << out << err;
+    ASSERT_TRUE(ctl.run_with_resets()) << ctl.out << ctl.err;
     ASSERT_EQ(::kill(d.pid, SIGTERM), 0);
     ASSERT_TRUE(d.wait_exit());
     EXPECT_EQ(d.code(), 0) << slurp(dir_ / "d.err");
@@ -521,49 +531,33 @@ TEST_F(SafetydBinary, ASigkilledRunLatchesTheNextStartUntilAReset) {
 
 // A reload (SIGHUP) builds a new monitor from its initial state. While a fault is latched that must not clear it:
 // the new configuration starts latched (0x1011) and, with automatic restart and the field clear, stays FAULT
-// until a reset. The scene covers camera 0 for 2 s (a latched FAULT, 0x1003) after the first RUN.
+// until a reset. The scene covers camera 0 from 12 s to 14 s (a latched FAULT, 0x1003).
 TEST_F(SafetydBinary, AReloadWhileAFaultIsLatchedKeepsItLatchedUntilAReset) {
   const std::string cover = "[[camera_fault]]\ncamera = 0\nkind = \"cover\"\nstart_s = 12\nend_s = 14\n";
   const fs::path cfg = write_config(latch_test_config(dir_, cover));
-  const std::string ctl = (dir_ / "ctl.sock").string();
-  std::string out, err;
-  const auto status_has = [&](const std::string& what) {
-    return run({SAFETYCTL_BINARY, "--socket", ctl, "status"}, dir_, out, err) == 0 && out.find(what) != std::string::npos;
-  };
+  LatchControl ctl{dir_, {}, {}};
   Proc p;
   spawn(p, {SAFETYD_BINARY, "--config", cfg.string()}, dir_ / "d.out", dir_ / "d.err");
   // A latched FAULT: the cover's, or one a slow host latched before it (either serves).
-  ASSERT_TRUE(wait_until([&] { return status_has("decided_state FAULT\n"); }, 120s)) << out << slurp(dir_ / "d.err");
-  const std::size_t at = out.find("config_checksum ");
+  ASSERT_TRUE(wait_until([&] { return ctl.status_has("decided_state FAULT\n"); }, 120s))
+      << ctl.out << slurp(dir_ / "d.err");
+  const std::size_t at = ctl.out.find("config_checksum ");
   ASSERT_NE(at, std::string::npos);
-  const std::string sum_before = out.substr(at, 35);
+  const std::string sum_before = ctl.out.substr(at, 35);
 
   // A valid, different configuration (another status period), loaded while the FAULT is latched.
   std::string text = latch_test_config(dir_, cover);
   text.replace(text.find("status_period_ms = 200.0"), 24, "status_period_ms = 250.0");
   std::ofstream(cfg) << text;
   ASSERT_EQ(::kill(p.pid, SIGHUP), 0);
-  ASSERT_TRUE(wait_until([&] { return status_has("ready yes\n") && out.find(sum_before) == std::string::npos; }, 90s))
-      << out << slurp(dir_ / "d.err");
+  ASSERT_TRUE(wait_until(
+      [&] { return ctl.status_has("ready yes\n") && ctl.out.find(sum_before) == std::string::npos; }, 90s))
+      << ctl.out << slurp(dir_ / "d.err");
   EXPECT_NE(slurp(dir_ / "d.err").find("reload while a fault is latched"), std::string::npos) << slurp(dir_ / "d.err");
   // Longer than the 2 s automatic restart clear time and the 0.5 s minimum stop time: never RUN or SLOW.
-  const auto hold_until = std::chrono::steady_clock::now() + 6s;
-  while (std::chrono::steady_clock::now() < hold_until) {
-    ASSERT_EQ(run({SAFETYCTL_BINARY, "--socket", ctl, "status"}, dir_, out, err), 0) << err;
-    EXPECT_NE(out.find("decided_state FAULT\ndecided_cause previous-run-abnormal\n"), std::string::npos) << out;
-    EXPECT_EQ(out.find("state RUN\n"), std::string::npos) << out;
-    EXPECT_EQ(out.find("state SLOW\n"), std::string::npos) << out;
-    std::this_thread::sleep_for(200ms);
-  }
+  ctl.expect_held_latched(6s);
   // A reset releases it (repeated: the new run's scene covers the camera again at 12 s).
-  ASSERT_TRUE(wait_until(
-      [&] {
-        if (status_has("state RUN\n")) return true;
-        (void)run({SAFETYCTL_BINARY, "--socket", ctl, "reset"}, dir_, out, err);
-        return false;
-      },
-      120s))
-      << out << slurp(dir_ / "d.err");
+  ASSERT_TRUE(ctl.run_with_resets()) << ctl.out << slurp(dir_ / "d.err");
   ASSERT_EQ(::kill(p.pid, SIGTERM), 0);
   ASSERT_TRUE(p.wait_exit());
   EXPECT_EQ(p.code(), 0) << slurp(dir_ / "d.err");
