@@ -5,7 +5,10 @@
 # simulator's truth (replay differences, missed stops, unexplained faults), and this script checks RSS and the
 # output cycle's lateness (safetyd's status: output_lateness_us) against the CAN SCT tolerance.
 #
-#   tools/soak.sh [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR]
+#   tools/soak.sh [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR] [--fifo PRIO] [--cpus LIST]
+#
+# --fifo and --cpus set daemon.sched_fifo_priority and daemon.cpu_affinity (as a deployment does: the daemon's
+# threads on their own cores, above the rest of the machine); they need root or LimitRTPRIO.
 #
 # Defaults: 3600 s of simulated time, seed 1, 320x240 (the rig's focal length scaled with it), build/rel.
 # Exit 0 when every property holds; the figures are printed as "soak: key value" lines.
@@ -16,6 +19,8 @@ size=320x240
 build=build/rel
 work=""
 ci=0
+fifo=0
+cpus=""
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --ci) ci=1; shift ;;
@@ -24,7 +29,10 @@ while [[ $# -gt 0 ]]; do
     --size) size=$2; shift 2 ;;
     --build) build=$2; shift 2 ;;
     --work) work=$2; shift 2 ;;
-    *) echo "usage: $0 [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR] [--ci]" >&2; exit 2 ;;
+    --fifo) fifo=$2; shift 2 ;;
+    --cpus) cpus=$2; shift 2 ;;
+    *) echo "usage: $0 [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR] [--fifo PRIO] [--cpus LIST] [--ci]" >&2
+       exit 2 ;;
   esac
 done
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -100,7 +108,7 @@ sed -e "s|^scenario = .*|scenario = \"$work/soak_scene.toml\"|" \
     -e "s|^socket_path = .*|socket_path = \"$sock\"|" -e "s|^reset_group = .*|reset_group = \"$group\"|" \
     -e "s|^recorder_folder = .*|recorder_folder = \"$work/events\"|" \
     -e "s|^output_folder = .*|decision_log_folder = \"$work/log\"\ndecision_log_file_mb = 256\ndecision_log_files = 1000|" \
-    -e "s|^status_period_ms = .*|status_period_ms = 60000.0|" \
+    -e "s|^status_period_ms = .*|status_period_ms = 60000.0\nsched_fifo_priority = $fifo${cpus:+\ncpu_affinity = [$cpus]}|" \
     -e "s|^reference_file = .*|reference_file = \"$work/reference.bin\"|" \
     "$root/config/demo.toml" > "$work/soak.toml"
 # Commissioning, as tools/run-demo.sh does: the soak scene's empty room recorded into the reference it loads.
