@@ -46,14 +46,14 @@ OutputStage::CycleResult OutputStage::cycle(const safety::Decision* newest, Mono
   }
   if (!r.all_ok && !output_fault_) {
     // One channel failed: the others must not keep permitting motion on a decision that one channel missed.
+    // FAULT goes out through publish(), the path a reset can release (clear_output_fault); force_stop() would hold
+    // a healthy channel at STOP for good while the status reported RUN after the reset. A channel whose publish
+    // fails stops by itself (GPIO de-energises, the arm's SCT runs out on a silent CAN bus).
     output_fault_ = true;
     r.sent.state = safety::SafetyState::kFault;
     r.sent.cause = safety::Cause::kOutputFault;
     r.sent.speed_percent = 0;
-    for (std::size_t i = 0; i < count_; ++i) {
-      (void)outputs_[i]->publish(r.sent);
-      outputs_[i]->force_stop();
-    }
+    for (std::size_t i = 0; i < count_; ++i) (void)outputs_[i]->publish(r.sent);
   }
   r.changed = !have_last_ || r.sent.state != last_sent_.state || r.sent.cause != last_sent_.cause;
   have_last_ = true;
@@ -81,6 +81,7 @@ const char* to_string(drivers::OutputError e) {
     case drivers::OutputError::kChannelDiscrepancy: return "channel discrepancy";
     case drivers::OutputError::kNotOpen: return "not open";
     case drivers::OutputError::kBusOff: return "bus off";
+    case drivers::OutputError::kForcedStop: return "forced to STOP (panic or shutdown)";
   }
   return "output error";
 }

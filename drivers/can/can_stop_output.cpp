@@ -71,6 +71,7 @@ Expected<void, OutputError> CanStopOutput::publish(const safety::Decision& decis
   last_sent_at_ = now;
   if (!result) return result;
   if (invalid) return unexpected(OutputError::kSendFailed);
+  if (latched_stop_.load()) return unexpected(OutputError::kForcedStop);
   return {};
 }
 

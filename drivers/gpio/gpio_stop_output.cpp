@@ -42,6 +42,7 @@ Expected<void, OutputError> GpioStopOutput::publish(const safety::Decision& deci
 
   fault_.store(r.fault);
   if (r.fault != GpioFault::kNone) return unexpected(to_output_error(r.fault));
+  if (latched_stop_.load()) return unexpected(OutputError::kForcedStop);
   return {};
 }
 

@@ -8,6 +8,8 @@
 #include "core/panic.hpp"
 #include "daemon/heartbeat.hpp"
 #include "daemon/output_stage.hpp"
+#include "drivers/gpio/fake_lines.hpp"
+#include "drivers/gpio/gpio_stop_output.hpp"
 
 namespace safetyd::daemon {
 namespace {
@@ -120,13 +122,84 @@ TEST(OutputStage, PublishesToEveryChannelAndLatchesAFailure) {
   // The healthy channel must not keep permitting motion on a decision the other channel missed.
   EXPECT_EQ(a.sent.back().state, SafetyState::kFault);
   EXPECT_EQ(a.sent.back().cause, Cause::kOutputFault);
-  EXPECT_GE(a.forced, 1);
+  EXPECT_EQ(a.forced, 0);  // FAULT through publish(): a reset can release it (force_stop() could not)
   b.fail = false;
   r = stage.cycle(&d, now);  // latched until a reset clears it
   EXPECT_EQ(a.sent.back().state, SafetyState::kFault);
   stage.clear_output_fault();
   r = stage.cycle(&d, now);
   EXPECT_EQ(a.sent.back().state, SafetyState::kRun);
+}
+
+// Found in the VM (docs/hil.md, gpio_outputs_follow): after one channel failed, the stage used to force_stop() every
+// channel, which holds a GPIO output de-energised for good: after the accepted reset the status said RUN while
+// both permissions stayed 0. The real GPIO channel (fake lines with relay and contactor physics) must energise
+// again once the reset cleared the stage's fault, and must stay off until then.
+TEST(OutputStage, AChannelFailureIsReleasedByTheResetOnEveryChannel) {
+  FakeClock clock(MonoTime::from_seconds(50.0));
+  drivers::gpio::FakeGpioLines lines(clock);
+  drivers::gpio::GpioStopOutput gpio(lines, drivers::gpio::DualChannelTiming{}, clock, milliseconds(83));
+  FakeOutput can;
+  OutputStage stage({&gpio, &can, nullptr, nullptr}, 2, milliseconds(83));
+  auto run_cycles = [&](int n) {
+    OutputStage::CycleResult r;
+    for (int k = 0; k < n; ++k) {
+      clock.advance(milliseconds(20));
+      const Decision d = run_at(clock.now());
+      r = stage.cycle(&d, clock.now());
+    }
+    return r;
+  };
+  auto r = run_cycles(50);  // 1 s: past the read-back settle and the contactor's response
+  ASSERT_TRUE(r.all_ok);
+  ASSERT_TRUE(lines.outputs().permission_a && lines.outputs().permission_b);
+
+  can.fail = true;  // the CAN channel fails once
+  r = run_cycles(1);
+  EXPECT_FALSE(r.all_ok);
+  EXPECT_EQ(r.sent.state, SafetyState::kFault);
+  EXPECT_FALSE(lines.outputs().permission_a);
+  EXPECT_FALSE(lines.outputs().permission_b);
+  can.fail = false;
+  r = run_cycles(50);  // healthy again, but latched until a reset
+  EXPECT_EQ(r.sent.state, SafetyState::kFault);
+  EXPECT_FALSE(lines.outputs().permission_a || lines.outputs().permission_b);
+
+  stage.clear_output_fault();  // the accepted reset
+  r = run_cycles(50);
+  EXPECT_TRUE(r.all_ok);
+  EXPECT_EQ(r.sent.state, SafetyState::kRun);
+  EXPECT_TRUE(lines.outputs().permission_a);
+  EXPECT_TRUE(lines.outputs().permission_b);
+  EXPECT_EQ(gpio.fault(), drivers::gpio::GpioFault::kNone);
+}
+
+// force_stop() is for panic and shutdown: it holds the channel at STOP for good, and the channel says so on every
+// later publish instead of reporting a healthy RUN.
+TEST(OutputStage, AForcedChannelStaysStoppedAndReportsIt) {
+  FakeClock clock(MonoTime::from_seconds(50.0));
+  drivers::gpio::FakeGpioLines lines(clock);
+  drivers::gpio::GpioStopOutput gpio(lines, drivers::gpio::DualChannelTiming{}, clock, milliseconds(83));
+  OutputStage stage({&gpio, nullptr, nullptr, nullptr}, 1, milliseconds(83));
+  for (int k = 0; k < 50; ++k) {
+    clock.advance(milliseconds(20));
+    const Decision d = run_at(clock.now());
+    (void)stage.cycle(&d, clock.now());
+  }
+  ASSERT_TRUE(lines.outputs().permission_a);
+  gpio.force_stop();
+  EXPECT_FALSE(lines.outputs().permission_a || lines.outputs().permission_b);
+  clock.advance(milliseconds(20));
+  const Decision d = run_at(clock.now());
+  // An error (here the read-back logic also sees the outputs dropped behind its back), never a healthy RUN.
+  EXPECT_FALSE(gpio.publish(d).has_value());
+  stage.clear_output_fault();
+  for (int k = 0; k < 50; ++k) {
+    clock.advance(milliseconds(20));
+    const Decision e = run_at(clock.now());
+    EXPECT_FALSE(stage.cycle(&e, clock.now()).all_ok);
+  }
+  EXPECT_FALSE(lines.outputs().permission_a || lines.outputs().permission_b);
 }
 
 TEST(OutputStage, StopAllOnShutdown) {

@@ -141,7 +141,9 @@ TEST_F(CanOutput, StaleDecisionIsSentAsStop) {
 
 TEST_F(CanOutput, ForceStopSendsStopAndLatches) {
   output_.force_stop();
-  ASSERT_TRUE(output_.publish(decision(SafetyState::kRun, clock_.now())).has_value());
+  const auto r = output_.publish(decision(SafetyState::kRun, clock_.now()));
+  ASSERT_FALSE(r.has_value());  // sent as STOP, and reported: a forced channel is never counted as healthy
+  EXPECT_EQ(r.error(), OutputError::kForcedStop);
   for (std::size_t g = 0; g < 2; ++g) {
     const SafetyCommandMsg m = decode_sent(config_, transport_.sent(), g);
     EXPECT_EQ(m.command, SafetyState::kStop);

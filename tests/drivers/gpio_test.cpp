@@ -195,8 +195,9 @@ TEST_F(GpioOutput, ForceStopDeEnergisesAndLatches) {
   EXPECT_FALSE(hold(SafetyState::kRun, 100ms).has_value());
   output_.force_stop();
   EXPECT_EQ(lines_.outputs(), kAllDeEnergised);
-  EXPECT_FALSE(hold(SafetyState::kRun, 100ms).has_value());
+  EXPECT_TRUE(hold(SafetyState::kRun, 100ms).has_value());  // a forced channel never reports a healthy RUN
   EXPECT_EQ(lines_.outputs(), kAllDeEnergised);
+  EXPECT_EQ(output_.publish(decision(SafetyState::kRun, clock_.now())).error(), OutputError::kForcedStop);
 }
 
 TEST_F(GpioOutput, StaleDecisionsAreExecutedAsStop) {
