@@ -15,8 +15,10 @@ set_source_files_properties(edge_input_test.cpp PROPERTIES COMPILE_OPTIONS -Wno-
 # reliability evidence of docs/reliability.md.
 if(SAFETYD_SANITIZE STREQUAL "thread")
   # pipeline/output/service threads and the control socket (runtime_test), output stage (daemon_rules_test),
-  # SPSC ring, event ring and recorder writer thread, CAN and GPIO stop outputs.
-  set(_tsan_tests spsc_ring_test daemon_rules_test runtime_test safety_recorder_test can_output_test gpio_test)
+  # SPSC ring, event ring and recorder writer thread, CAN and GPIO stop outputs; the per-pair pipeline with the
+  # simulator's render thread and the incident writer thread (pipeline_alloc_test).
+  set(_tsan_tests spsc_ring_test daemon_rules_test runtime_test safety_recorder_test can_output_test gpio_test
+                  pipeline_alloc_test)
   add_custom_target(safetyd_tsan_tests)
   foreach(_t ${_tsan_tests})
     if(TARGET ${_t})
