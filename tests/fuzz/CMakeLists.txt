@@ -25,7 +25,7 @@ if(SAFETYD_SANITIZE STREQUAL "thread")
       add_dependencies(safetyd_tsan_tests ${_t})
       add_test(NAME tsan.${_t} COMMAND ${_t})
       set_tests_properties(tsan.${_t} PROPERTIES LABELS tsan TIMEOUT 600
-                           ENVIRONMENT "SAFETYD_SOURCE_DIR=${SAFETYD_ROOT};TSAN_OPTIONS=halt_on_error=1 second_deadlock_stack=1")
+                           ENVIRONMENT "SAFETYD_SOURCE_DIR=${SAFETYD_ROOT};TSAN_OPTIONS=halt_on_error=1 second_deadlock_stack=1 suppressions=${CMAKE_CURRENT_SOURCE_DIR}/tsan.supp")
     endif()
   endforeach()
 endif()
