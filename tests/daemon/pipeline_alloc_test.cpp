@@ -42,6 +42,27 @@ class PipelineThreadMatCounter final : public cv::MatAllocator {
   std::thread::id thread_;
 };
 
+// Under ThreadSanitizer (tsan stage) a step runs several times slower than the wall-clock deadlines of the config
+// allow, so the scene would end in deadline faults instead of the protective stop the test counts. The pipeline
+// then gets a clock that runs this many times slower than the steady clock: every deadline and timeout scales
+// with it, the decisions stay those of the scene.
+#if defined(__SANITIZE_THREAD__)
+constexpr std::int64_t kClockSlowdown = 10;
+#else
+constexpr std::int64_t kClockSlowdown = 1;
+#endif
+
+class SlowedClock final : public MonotonicClock {
+ public:
+  [[nodiscard]] MonoTime now() const noexcept override {
+    return origin_ + (steady_.now() - origin_) / kClockSlowdown;
+  }
+
+ private:
+  SteadyClock steady_;
+  MonoTime origin_ = steady_.now();
+};
+
 TEST(SafetyPipeline, SteadyStateStepDoesNotAllocate) {
   auto loaded = config::load_daemon_config(std::string(SAFETYD_SOURCE_DIR) + "/tests/daemon/data/alloc.toml");
   ASSERT_TRUE(loaded) << loaded.error().to_string();
@@ -51,7 +72,7 @@ TEST(SafetyPipeline, SteadyStateStepDoesNotAllocate) {
   const fs::path events = fs::temp_directory_path() / ("safetyd-alloc-" + std::to_string(::getpid()));
   cfg.daemon.recorder_folder = events.string();
   cfg.daemon.recorder_seconds = 2.0;
-  SteadyClock clock;
+  SlowedClock clock;
   auto built = daemon::make_pipeline(cfg, clock, nullptr);
   ASSERT_TRUE(built) << built.error();
   daemon::Pipeline& p = **built;
