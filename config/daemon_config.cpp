@@ -457,14 +457,18 @@ void read_diagnostics(Section& s, DiagnosticsConfig& d, const TimingConfig& t) {
 void read_daemon(Section& s, DaemonSection& d, const CamerasConfig& cams, const std::string& base_dir) {
   d.mlockall = s.boolean("mlockall", false);
   d.sched_fifo_priority = s.int32("sched_fifo_priority", "", 0, {0, 99});
-  auto cpus = s.array("cpu_affinity", "cpu", std::vector<double>{}, {0.0, 1023.0}, 0, 64);
-  for (double c : cpus) {
-    if (c != std::floor(c)) {
-      s.fail("cpu_affinity", "CPU numbers must be integers, got " + canon_double(c));
-      break;
+  auto read_cpus = [&s](const char* key, std::vector<int>& out) {
+    auto cpus = s.array(key, "cpu", std::vector<double>{}, {0.0, 1023.0}, 0, 64);
+    for (double c : cpus) {
+      if (c != std::floor(c)) {
+        s.fail(key, "CPU numbers must be integers, got " + canon_double(c));
+        break;
+      }
+      out.push_back(static_cast<int>(c));
     }
-    d.cpu_affinity.push_back(static_cast<int>(c));
-  }
+  };
+  read_cpus("cpu_affinity", d.cpu_affinity);
+  read_cpus("output_cpu_affinity", d.output_cpu_affinity);
   d.socket_path = resolve(base_dir, s.str("socket_path", "/run/safetyd/control.sock"));
   d.reset_group = s.str("reset_group", "safetyd-operators");
   // The marker belongs in the unit's RuntimeDirectory (tmpfs, like the socket): docs/safety.md "Crash-latched restart".

@@ -166,6 +166,9 @@ struct DaemonSection {
   bool mlockall = false;
   int sched_fifo_priority = 0;  // 0: normal scheduling
   std::vector<int> cpu_affinity;  // empty: no pinning
+  // The output cycle's thread on other cores than the pipeline (empty: cpu_affinity). With SCHED_FIFO a CPU-bound
+  // pipeline thread can run into the kernel's RT throttling, which also holds every other RT thread on its core.
+  std::vector<int> output_cpu_affinity;
   std::string socket_path = "/run/safetyd/control.sock";
   std::string reset_group = "safetyd-operators";
   // Crash-latched restart (issue 8): created at start, removed only by a clean shutdown; found at start, the

@@ -138,8 +138,8 @@ void Runtime::output_main() {
     // One level above the pipeline: the output cycle must preempt a long frame.
     if (auto r = set_fifo_priority(std::min(opt_.fifo_priority + 1, 99)); !r) rt_failed_.store(2);
   }
-  if (!opt_.cpus.empty()) {
-    if (auto r = set_cpu_affinity(opt_.cpus); !r) rt_failed_.store(2);
+  if (const auto& cpus = opt_.output_cpus.empty() ? opt_.cpus : opt_.output_cpus; !cpus.empty()) {
+    if (auto r = set_cpu_affinity(cpus); !r) rt_failed_.store(2);
   }
   const MonoTime timer_start = clock_.now();  // the timer's first expiry is one cycle after this
   const int tfd = make_timer(opt_.output_cycle, false);

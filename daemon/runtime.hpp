@@ -42,6 +42,7 @@ struct RuntimeOptions {
   std::FILE* status_out = nullptr;  // one status line per status_period; nullptr: none
   int fifo_priority = 0;            // pipeline and output threads (output one level higher)
   std::vector<int> cpus;            // affinity of the pipeline and output threads
+  std::vector<int> output_cpus;     // the output thread's affinity instead, when not empty
   // SIGHUP: validates the new config completely. OK: run() returns kReload and the caller rebuilds everything.
   std::function<Expected<void, std::string>()> validate_reload;
   std::function<void()> on_tick;  // service thread, every tick (e.g. StdoutSink::flush)

@@ -6,9 +6,14 @@
 # output cycle's lateness (safetyd's status: output_lateness_us) against the CAN SCT tolerance.
 #
 #   tools/soak.sh [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR] [--fifo PRIO] [--cpus LIST]
+#                 [--output-cpus LIST] [--nice N]
 #
-# --fifo and --cpus set daemon.sched_fifo_priority and daemon.cpu_affinity (as a deployment does: the daemon's
-# threads on their own cores, above the rest of the machine); they need root or LimitRTPRIO.
+# --fifo, --cpus and --output-cpus set daemon.sched_fifo_priority, daemon.cpu_affinity and
+# daemon.output_cpu_affinity (as a deployment does: the daemon's threads on their own cores, above the rest of the
+# machine); --nice N starts safetyd at that nice level (its other threads, e.g. the simulator's render thread that
+# stands in for the cameras). They need root (or LimitRTPRIO / LimitNICE). Unpaced, the pipeline thread is CPU-bound,
+# which a camera-paced deployment never is: on its core it meets the kernel's RT throttling (sched_rt_runtime_us),
+# which also holds an RT output thread on that core; --output-cpus puts the output cycle on another core.
 #
 # Defaults: 3600 s of simulated time, seed 1, 320x240 (the rig's focal length scaled with it), build/rel.
 # Exit 0 when every property holds; the figures are printed as "soak: key value" lines.
@@ -21,6 +26,8 @@ work=""
 ci=0
 fifo=0
 cpus=""
+output_cpus=""
+nice_level=0
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --ci) ci=1; shift ;;
@@ -31,7 +38,9 @@ while [[ $# -gt 0 ]]; do
     --work) work=$2; shift 2 ;;
     --fifo) fifo=$2; shift 2 ;;
     --cpus) cpus=$2; shift 2 ;;
-    *) echo "usage: $0 [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR] [--fifo PRIO] [--cpus LIST] [--ci]" >&2
+    --output-cpus) output_cpus=$2; shift 2 ;;
+    --nice) nice_level=$2; shift 2 ;;
+    *) echo "usage: $0 [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR] [--fifo PRIO] [--cpus LIST] [--output-cpus LIST] [--nice N] [--ci]" >&2
        exit 2 ;;
   esac
 done
@@ -108,7 +117,7 @@ sed -e "s|^scenario = .*|scenario = \"$work/soak_scene.toml\"|" \
     -e "s|^socket_path = .*|socket_path = \"$sock\"|" -e "s|^reset_group = .*|reset_group = \"$group\"|" \
     -e "s|^recorder_folder = .*|recorder_folder = \"$work/events\"|" \
     -e "s|^output_folder = .*|decision_log_folder = \"$work/log\"\ndecision_log_file_mb = 256\ndecision_log_files = 1000|" \
-    -e "s|^status_period_ms = .*|status_period_ms = 60000.0\nsched_fifo_priority = $fifo${cpus:+\ncpu_affinity = [$cpus]}|" \
+    -e "s|^status_period_ms = .*|status_period_ms = 60000.0\nsched_fifo_priority = $fifo${cpus:+\ncpu_affinity = [$cpus]}${output_cpus:+\noutput_cpu_affinity = [$output_cpus]}|" \
     -e "s|^reference_file = .*|reference_file = \"$work/reference.bin\"|" \
     "$root/config/demo.toml" > "$work/soak.toml"
 # Commissioning, as tools/run-demo.sh does: the soak scene's empty room recorded into the reference it loads.
@@ -117,7 +126,7 @@ sed -e "s|^scenario = .*|scenario = \"$work/soak_scene.toml\"|" \
 sct_ms=$(sed -n 's/^sct_ms = \([0-9.]*\).*/\1/p' "$work/soak.toml")
 cycle_ms=$(sed -n 's/^output_cycle_ms = \([0-9.]*\).*/\1/p' "$work/soak.toml")
 
-"$safetyd" --config "$work/soak.toml" > /dev/null 2> "$work/safetyd.err" &
+nice -n "$nice_level" "$safetyd" --config "$work/soak.toml" > /dev/null 2> "$work/safetyd.err" &
 pid=$!
 trap 'kill $pid 2>/dev/null || true' EXIT
 rss_kb() { awk '/^VmRSS:/ {print $2}' "/proc/$pid/status" 2>/dev/null || true; }

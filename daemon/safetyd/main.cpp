@@ -144,6 +144,7 @@ int run_daemon(const std::string& path) {
     opt.status_out = stdout;
     opt.fifo_priority = c.daemon.sched_fifo_priority;
     opt.cpus = c.daemon.cpu_affinity;
+    opt.output_cpus = c.daemon.output_cpu_affinity;
     std::shared_ptr<const config::DaemonConfig> next;
     opt.validate_reload = [&]() -> Expected<void, std::string> {
       auto r = config::load_daemon_config(path);

@@ -138,6 +138,8 @@ INSTANTIATE_TEST_SUITE_P(
              "test.toml:32:", "outputs.gpio.permission_a_line", "must be distinct"},
         Case{"cpu_not_integer", append("[daemon]\ncpu_affinity = [1.5]\n"), "test.toml:33:", "daemon.cpu_affinity",
              "must be integers"},
+        Case{"output_cpu_not_integer", append("[daemon]\noutput_cpu_affinity = [0, 0.5]\n"), "test.toml:33:",
+             "daemon.output_cpu_affinity", "must be integers"},
         Case{"priority_range", append("[daemon]\nsched_fifo_priority = 120\n"), "test.toml:33:",
              "daemon.sched_fifo_priority", "outside [0, 99]"},
         Case{"automatic_restart_too_quick",
