@@ -181,6 +181,7 @@ void read_cameras(Section& s, CamerasConfig& c, const std::string& base_dir) {
   c.max_stereo_skew = s.millis("max_stereo_skew_ms", 10.0, {0.1, 100.0});
   c.scenario = resolve(base_dir, s.str("scenario", ""));
   c.realtime = s.boolean("realtime", true);
+  c.sim_render_fifo_priority = s.int32("sim_render_fifo_priority", "", 0, {0, 99});
   c.baseline_m = s.num("baseline_m", "m", 0.40, {0.0, 5.0});
   if (c.baseline_m < 0.05) {
     s.fail("baseline_m", "the stereo baseline must be > 0.05 m (got " + canon_double(c.baseline_m) +

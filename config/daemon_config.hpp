@@ -48,6 +48,9 @@ struct CamerasConfig {
   Duration max_stereo_skew{};
   std::string scenario;  // sim: scenario TOML (resolved)
   bool realtime = true;  // replay/sim: pace frames at fps (false: as fast as possible, evaluation only)
+  // sim: the render thread (the cameras' stand-in) at this SCHED_FIFO priority; 0: normal scheduling. For soaks on
+  // a shared host, where real cameras would not be delayed by the host's load.
+  int sim_render_fifo_priority = 0;
   double baseline_m = 0.4;  // declared baseline, cross-checked against the calibrated poses by the daemon
   std::array<CameraEntry, 2> camera;
 };

@@ -425,6 +425,10 @@ Expected<std::unique_ptr<Pipeline>, std::string> make_pipeline(const config::Dae
       timing.pace = c.realtime;
       timing.clock = &clock;
       auto source = std::make_unique<drivers::ThreadedSimStereoSource>(*simulator, timing, cfg.diagnostics.camera_timeout);
+      if (c.sim_render_fifo_priority > 0) {
+        // The simulated cameras, like real ones, must not be delayed by the host's other work (soaks).
+        if (auto r = source->set_render_fifo_priority(c.sim_render_fifo_priority); !r) return unexpected(r.error());
+      }
       sim_source = source.get();
       parts.stereo = std::move(source);
       parts.keep_alive = simulator;

@@ -6,7 +6,7 @@
 # output cycle's lateness (safetyd's status: output_lateness_us) against the CAN SCT tolerance.
 #
 #   tools/soak.sh [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR] [--fifo PRIO] [--cpus LIST]
-#                 [--output-cpus LIST] [--nice N]
+#                 [--output-cpus LIST] [--nice N] [--scene waiting|visits] [--render-fifo PRIO]
 #
 # --fifo, --cpus and --output-cpus set daemon.sched_fifo_priority, daemon.cpu_affinity and
 # daemon.output_cpu_affinity (as a deployment does: the daemon's threads on their own cores, above the rest of the
@@ -14,6 +14,8 @@
 # stands in for the cameras). They need root (or LimitRTPRIO / LimitNICE). Unpaced, the pipeline thread is CPU-bound,
 # which a camera-paced deployment never is: on its core it meets the kernel's RT throttling (sched_rt_runtime_us),
 # which also holds an RT output thread on that core; --output-cpus puts the output cycle on another core.
+# --render-fifo sets cameras.sim_render_fifo_priority: the simulator's render thread (the cameras' stand-in) at
+# SCHED_FIFO, so that the host's load cannot starve the "cameras" (real ones are not delayed by it).
 #
 # Defaults: 3600 s of simulated time, seed 1, 320x240 (the rig's focal length scaled with it), build/rel.
 # Exit 0 when every property holds; the figures are printed as "soak: key value" lines.
@@ -28,6 +30,8 @@ fifo=0
 cpus=""
 output_cpus=""
 nice_level=0
+scene=waiting
+render_fifo=""
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --ci) ci=1; shift ;;
@@ -40,7 +44,9 @@ while [[ $# -gt 0 ]]; do
     --cpus) cpus=$2; shift 2 ;;
     --output-cpus) output_cpus=$2; shift 2 ;;
     --nice) nice_level=$2; shift 2 ;;
-    *) echo "usage: $0 [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR] [--fifo PRIO] [--cpus LIST] [--output-cpus LIST] [--nice N] [--ci]" >&2
+    --scene) scene=$2; shift 2 ;;
+    --render-fifo) render_fifo=$2; shift 2 ;;
+    *) echo "usage: $0 [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR] [--fifo PRIO] [--cpus LIST] [--output-cpus LIST] [--nice N] [--scene waiting|visits] [--render-fifo PRIO] [--ci]" >&2
        exit 2 ;;
   esac
 done
@@ -56,13 +62,20 @@ rm -rf "$work/log" "$work/rss.txt"
 width=${size%x*}
 height=${size#*x}
 
-# The scenario, all from the seed: visits every 12-28 s (a person walks from a waiting place at the room's edge,
+# The scenario, all from the seed. --scene waiting (default; the CI short soak): visits every 12-28 s (a person walks from a waiting place at the room's edge,
 # outside every field, to a random point 0.3-3.5 m from the base's edge, stays 1-8 s, and walks back), shared out
 # over the 8 people a scenario may have (64 waypoints each); and the scenario's 16 camera faults (cover or freeze,
 # 1-4 s, a random camera) at random moments, at least 20 s apart so each is reset before the next.
-python3 - "$work/soak_scene.toml" "$seconds" "$seed" "$width" "$height" <<'PY'
+# With eight people always in the room (four of the waiting places in the arm column's shadow for one camera, hence
+# one-camera persons bounded at 0 m) the arm never runs, which makes "no missed stop" weak evidence.
+# --scene visits: the people come one after the other: person k enters through the wall at a random point in the
+# k-th eighth of the run (after 10-25 s of empty room), walks to random points 0.3-3.5 m from the base's edge
+# (stays 1-8 s each) and back to random points at the room's edge (2-15 s), and leaves through the wall 10-25 s
+# before the eighth ends: the arm runs in the empty stretches and restarts after each person.
+python3 - "$work/soak_scene.toml" "$seconds" "$seed" "$width" "$height" "$scene" <<'PY'
 import math, random, sys
 path, seconds, seed, w, h = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
+scene = sys.argv[6]
 rng = random.Random(seed)
 scale = w / 640.0
 out = ["version = 1", 'name = "soak"', f'description = "soak, seed {seed}, {seconds:.0f} s"', f"seed = {seed}",
@@ -71,7 +84,7 @@ out = ["version = 1", 'name = "soak"', f'description = "soak, seed {seed}, {seco
 homes = [(-3.7, -3.7), (-3.7, 3.7), (4.7, 3.7), (4.7, -3.7), (-3.7, -1.8), (-3.7, 1.8), (4.7, -1.8), (4.7, 1.8)]
 people = [{"home": homes[i], "free_at": 0.0, "wps": [(homes[i], 1.0, 0.0)]} for i in range(8)]
 visits = 0
-t = rng.uniform(1.0, 5.0)
+t = rng.uniform(1.0, 5.0) if scene == "waiting" else seconds  # "visits": the loop below does not run
 while t < seconds - 20.0:
     free = [p for p in people if p["free_at"] <= t and len(p["wps"]) <= 62]
     if free:
@@ -90,8 +103,41 @@ while t < seconds - 20.0:
         p["free_at"] = t + d / v1 + wait + d / v2 + 0.5
         visits += 1
     t += rng.uniform(12.0, 28.0)
+def edge_point():
+    # 0.3 m inside a random wall of the room (x -4..5, y -4..4), away from the corners
+    side = rng.randrange(4)
+    if side == 0: return (-3.7, rng.uniform(-3.4, 3.4))
+    if side == 1: return (4.7, rng.uniform(-3.4, 3.4))
+    if side == 2: return (rng.uniform(-3.4, 4.4), -3.7)
+    return (rng.uniform(-3.4, 4.4), 3.7)
+if scene == "visits":
+    slot = seconds / 8.0
+    for i, p in enumerate(people):
+        t0 = i * slot + rng.uniform(10.0, 25.0)
+        t_end = (i + 1) * slot - rng.uniform(10.0, 25.0)
+        cur = edge_point()
+        wps = [(cur, 1.0, 0.0)]
+        t = t0
+        while len(wps) <= 61:
+            ang = rng.uniform(0, 2 * math.pi)
+            r = rng.uniform(0.9, 3.8)
+            tx, ty = max(-3.5, min(4.5, r * math.cos(ang))), max(-3.5, min(3.5, r * math.sin(ang)))
+            back = edge_point()
+            v1, v2, wait, pause = rng.uniform(0.6, 1.6), rng.uniform(0.8, 1.5), rng.uniform(1.0, 8.0), rng.uniform(2.0, 15.0)
+            dur = math.hypot(tx - cur[0], ty - cur[1]) / v1 + wait + math.hypot(back[0] - tx, back[1] - ty) / v2 + pause
+            if t + dur > t_end:
+                break
+            wps += [((tx, ty), v1, wait), (back, v2, pause)]
+            t += dur
+            cur = back
+            visits += 1
+        p["wps"] = wps
+        p["start_s"] = t0
 for i, p in enumerate(people):
-    out += ["[[person]]", f"id = {i + 1}", "start_s = 0.0", "leave_at_end = false"]
+    if scene == "visits" and len(p["wps"]) < 3:
+        continue  # no visit fits its stretch (a short run)
+    out += ["[[person]]", f"id = {i + 1}", f"start_s = {p.get('start_s', 0.0):.3f}",
+            "leave_at_end = " + ("true" if scene == "visits" else "false")]
     for (x, y), v, wait in p["wps"]:
         out += ["  [[person.waypoint]]", f"  x_m = {x:.3f}", f"  y_m = {y:.3f}", f"  speed_mps = {v:.2f}",
                 f"  wait_s = {wait:.2f}"]
@@ -111,7 +157,7 @@ group=$(id -gn)
 sock="$work/ctl.sock"
 sed -e "s|^scenario = .*|scenario = \"$work/soak_scene.toml\"|" \
     -e "s|^width = 640|width = $width|" -e "s|^height = 480|height = $height|" \
-    -e "s|^realtime = true|realtime = false|" \
+    -e "s|^realtime = true|realtime = false${render_fifo:+\nsim_render_fifo_priority = $render_fifo}|" \
     -e "s|^restart = .*|restart = \"manual\"|" \
     -e "s|^\[perception\]|[perception]\nmax_blob_px = $((width * height / 2))|" \
     -e "s|^socket_path = .*|socket_path = \"$sock\"|" -e "s|^reset_group = .*|reset_group = \"$group\"|" \

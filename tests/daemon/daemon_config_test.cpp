@@ -140,6 +140,8 @@ INSTANTIATE_TEST_SUITE_P(
              "must be integers"},
         Case{"output_cpu_not_integer", append("[daemon]\noutput_cpu_affinity = [0, 0.5]\n"), "test.toml:33:",
              "daemon.output_cpu_affinity", "must be integers"},
+        Case{"render_priority_range", replace_line(4, "sim_render_fifo_priority = -1"), "test.toml:4:",
+             "cameras.sim_render_fifo_priority", "outside [0, 99]"},
         Case{"priority_range", append("[daemon]\nsched_fifo_priority = 120\n"), "test.toml:33:",
              "daemon.sched_fifo_priority", "outside [0, 99]"},
         Case{"automatic_restart_too_quick",
