@@ -6,7 +6,7 @@
 # output cycle's lateness (safetyd's status: output_lateness_us) against the CAN SCT tolerance.
 #
 #   tools/soak.sh [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR] [--fifo PRIO] [--cpus LIST]
-#                 [--output-cpus LIST] [--nice N] [--scene waiting|visits] [--render-fifo PRIO]
+#                 [--output-cpus LIST] [--nice N] [--scene waiting|visits] [--render-fifo PRIO] [--paced]
 #
 # --fifo, --cpus and --output-cpus set daemon.sched_fifo_priority, daemon.cpu_affinity and
 # daemon.output_cpu_affinity (as a deployment does: the daemon's threads on their own cores, above the rest of the
@@ -16,6 +16,8 @@
 # which also holds an RT output thread on that core; --output-cpus puts the output cycle on another core.
 # --render-fifo sets cameras.sim_render_fifo_priority: the simulator's render thread (the cameras' stand-in) at
 # SCHED_FIFO, so that the host's load cannot starve the "cameras" (real ones are not delayed by it).
+# --paced keeps cameras.realtime = true (frames at the scene's fps, wall time = simulated time), as deployed: no
+# thread is CPU-bound, so SCHED_FIFO threads do not meet RT throttling; unpaced (default) is faster than real time.
 #
 # Defaults: 3600 s of simulated time, seed 1, 320x240 (the rig's focal length scaled with it), build/rel.
 # Exit 0 when every property holds; the figures are printed as "soak: key value" lines.
@@ -32,6 +34,7 @@ output_cpus=""
 nice_level=0
 scene=waiting
 render_fifo=""
+paced=0
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --ci) ci=1; shift ;;
@@ -46,7 +49,8 @@ while [[ $# -gt 0 ]]; do
     --nice) nice_level=$2; shift 2 ;;
     --scene) scene=$2; shift 2 ;;
     --render-fifo) render_fifo=$2; shift 2 ;;
-    *) echo "usage: $0 [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR] [--fifo PRIO] [--cpus LIST] [--output-cpus LIST] [--nice N] [--scene waiting|visits] [--render-fifo PRIO] [--ci]" >&2
+    --paced) paced=1; shift ;;
+    *) echo "usage: $0 [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR] [--fifo PRIO] [--cpus LIST] [--output-cpus LIST] [--nice N] [--scene waiting|visits] [--render-fifo PRIO] [--paced] [--ci]" >&2
        exit 2 ;;
   esac
 done
@@ -157,7 +161,7 @@ group=$(id -gn)
 sock="$work/ctl.sock"
 sed -e "s|^scenario = .*|scenario = \"$work/soak_scene.toml\"|" \
     -e "s|^width = 640|width = $width|" -e "s|^height = 480|height = $height|" \
-    -e "s|^realtime = true|realtime = false${render_fifo:+\nsim_render_fifo_priority = $render_fifo}|" \
+    -e "s|^realtime = true|realtime = $([[ $paced -eq 1 ]] && echo true || echo false)${render_fifo:+\nsim_render_fifo_priority = $render_fifo}|" \
     -e "s|^restart = .*|restart = \"manual\"|" \
     -e "s|^\[perception\]|[perception]\nmax_blob_px = $((width * height / 2))|" \
     -e "s|^socket_path = .*|socket_path = \"$sock\"|" -e "s|^reset_group = .*|reset_group = \"$group\"|" \
