@@ -20,6 +20,9 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // anthropometric tables); the arms' reach is the intrusion term C of ISO 13855 (separation.hpp), not ours.
 constexpr double kColumnStep = 0.20;  // horizontal spacing of the columns that cover a one-camera ray stretch
 constexpr std::size_t kMaxColumns = 16;
+// A stereo region is one per person and tapers (a far end metres out is wide, the near end narrow): more, shorter
+// columns keep the near column's half-length term small. Fits kMaxRegions with room to spare.
+constexpr std::size_t kMaxStereoColumns = 48;
 constexpr double kExtremeBandPx = 1.5;
 
 bool finite(const Eigen::Vector3d& v) { return v.allFinite(); }
@@ -341,11 +344,11 @@ void PersonChain::build_candidates(std::size_t c) noexcept {
 // floor up to the stretch, radius grown by the body radius. A long stretch (one-camera ray) is cut into pieces of
 // at most kColumnStep horizontally, each covered by one column whose radius also covers half its piece, so every
 // point below any point of the stretch lies inside a column (conservative; capsule regions cannot hold a plane).
-void PersonChain::column_regions(const vision::PositionInterval& r, double body_radius) noexcept {
+void PersonChain::column_regions(const vision::PositionInterval& r, double body_radius, std::size_t max_columns) noexcept {
   const Eigen::Vector3d d = r.far - r.near;
   const double lh = d.head<2>().norm();
   const std::size_t n =
-      std::clamp<std::size_t>(static_cast<std::size_t>(std::ceil(lh / kColumnStep)), 1, kMaxColumns);
+      std::clamp<std::size_t>(static_cast<std::size_t>(std::ceil(lh / kColumnStep)), 1, max_columns);
   const double half = 0.5 * d.norm() / static_cast<double>(n);
   const double z0 = cfg_.workspace.z_min_m;
   for (std::size_t k = 0; k < n; ++k) {
@@ -359,7 +362,9 @@ void PersonChain::column_regions(const vision::PositionInterval& r, double body_
     col.near = Eigen::Vector3d(m.x(), m.y(), std::min(z0, top));
     col.far = Eigen::Vector3d(m.x(), m.y(), top);
     col.nominal = col.far;
-    col.radius = r.radius + half + body_radius;
+    // A tapered region is widest at the piece's far end (radius_at grows along the stretch).
+    col.radius = vision::radius_at(r, s1) + half + body_radius;
+    col.near_radius = -1.0;
     if (!regions_.push_back(col)) {
       overflow_ = true;  // a dropped column would leave part of the body out of the bound: fail closed
       return;
@@ -442,7 +447,7 @@ bool PersonChain::single_regions(std::size_t c, std::size_t k, MonoTime t, bool&
     pieces[0] = region;
     n = 1;
   }
-  for (std::size_t i = 0; i < n; ++i) column_regions(pieces[i], cfg_.body_radius_m);
+  for (std::size_t i = 0; i < n; ++i) column_regions(pieces[i], cfg_.body_radius_m, kMaxColumns);
   if (mem != nullptr && mem->has_prior) {
     // Best single estimate: the kept ray point nearest the last stereo point.
     Eigen::Vector3d best = pieces[0].near;
@@ -617,7 +622,11 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
       if (sp && finite(sp->point)) {
         stereo_ok = true;
         stereo_point = sp->point;
-        column_regions(sp->region, cfg_.body_radius_m);
+        // The located point is a body point: never above the workspace's top (the far end of a long-range region
+        // otherwise runs metres up into the air, with the width it has there).
+        vision::PositionInterval located = sp->region;
+        (void)vision::clip_to_heights(located, cfg_.workspace.z_min_m, cfg_.workspace.z_max_m);
+        column_regions(located, cfg_.body_radius_m, kMaxStereoColumns);
         // A pixel carried from an earlier frame (held, merged or coasting track) is the old extreme moved by that
         // camera's box shift; the two cameras' shifts disagree, so the pair's point is poor (its region, with the
         // widened pixel bound, stays the bound). The nominal then comes from the track's last stereo point of
@@ -639,6 +648,7 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
         axis.far = nominal_point;
         axis.nominal = nominal_point;
         axis.radius = cfg_.body_nominal_radius_m;
+        axis.near_radius = -1.0;
         if (auto dn = min_distance(axis, pose_)) {
           nominal = *dn;
           have_nominal = true;
@@ -652,8 +662,8 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
           }
         }
         if (!held) {
-          remember_prior(0, a.id, sp->region, t);
-          remember_prior(1, b.id, sp->region, t);
+          remember_prior(0, a.id, located, t);
+          remember_prior(1, b.id, located, t);
         }
       }
     }

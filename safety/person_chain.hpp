@@ -169,7 +169,7 @@ class PersonChain {
                                                             const Eigen::Vector3d& X) const noexcept;
   [[nodiscard]] TrackMemory* memory_for(std::size_t c, std::uint32_t id, bool create) noexcept;
   void build_candidates(std::size_t c) noexcept;
-  void column_regions(const vision::PositionInterval& r, double body_radius) noexcept;
+  void column_regions(const vision::PositionInterval& r, double body_radius, std::size_t max_columns) noexcept;
   void add_region_bounds(Box3& box, bool& first) const noexcept;
   [[nodiscard]] bool single_regions(std::size_t c, std::size_t k, MonoTime t, bool& far_clamped) noexcept;
   // Set by single_regions when the track has a stereo prior: the best single estimate (the ray point nearest the

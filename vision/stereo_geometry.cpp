@@ -255,7 +255,91 @@ Expected<StereoPoint, TriangulationErrc> triangulate(const StereoRig& rig, const
                                        max_range1 * std::sin(std::min(D1, kPi / 2.0)));
   reg.radius = radius + out_of_plane;
   reg.far_clamped = unbounded;
+
+  // A tighter cover: the cone of the camera k with the smaller angular bound, cut to the ranges from c_k the
+  // region can have. One capsule of the largest radius (above) is as wide at the near end as at the far end; at
+  // long range, where D0 + D1 approaches the parallax, that radius (max_range * sin(D0 + D1)) reaches a metre and
+  // puts the near end of a person 4 m away next to the robot. The frustum is exact for the cone: a point within
+  // D_k of the direction to X, at range rho in [rho_min, rho_max] from c_k, lies at axial position
+  // rho cos(phi) in [rho_min cos(D_k), rho_max] within axial * tan(D_k) of the axis.
+  // Ranges: the point's projection onto the plane (c0, c1, X) keeps in-plane angles within the wedges (an in-plane
+  // angle deviation never exceeds the 3-D one), i.e. in the box a in [alpha -+ D0], b in [beta -+ D1]; in the plane
+  // rho0 = B sin(b) / sin(a + b) (law of sines) grows with b and is smallest where sin(a + b) is largest (rho1 the
+  // same with a and b swapped); out of the plane the range grows by at most 1 / cos(D_k).
+  const double a_lo = alpha - D0, a_hi = alpha + D0, b_lo = beta - D1, b_hi = beta + D1;
+  const std::size_t k = D0 <= D1 ? 0 : 1;
+  const double Dk = k == 0 ? D0 : D1;
+  constexpr double kMaxConeAngle = 0.5;  // beyond this the frustum is no tighter than the capsule
+  if (a_lo > kTinyAngle && b_lo > kTinyAngle && a_lo + b_lo < kPi - kTinyAngle && Dk < kMaxConeAngle) {
+    // In-plane range from c_k as a function of (own angle, other angle): B sin(other) / sin(own + other).
+    const double own_lo = k == 0 ? a_lo : b_lo, own_hi = k == 0 ? a_hi : b_hi;
+    const double oth_lo = k == 0 ? b_lo : a_lo, oth_hi = k == 0 ? b_hi : a_hi;
+    const auto max_sin = [](double lo, double hi) {
+      hi = std::min(hi, kPi);
+      if (lo <= kPi / 2.0 && hi >= kPi / 2.0) return 1.0;
+      return std::max(std::sin(lo), std::sin(hi));
+    };
+    const double rho_min = B * std::sin(oth_lo) / max_sin(own_lo + oth_lo, own_hi + oth_lo);
+    const double limit = params.max_range_m + B;
+    double rho_max = limit;
+    bool clamp = true;
+    if (own_hi + oth_hi < kPi - kTinyAngle && oth_hi < kPi) {
+      const double min_sin = std::min(std::sin(own_lo + oth_hi), std::sin(own_hi + oth_hi));
+      if (min_sin > 0.0) {
+        const double r = B * std::sin(oth_hi) / min_sin / std::cos(Dk);
+        if (r < limit) {
+          rho_max = r;
+          clamp = false;
+        }
+      }
+    }
+    const Eigen::Vector3d ck = k == 0 ? c0 : c1;
+    const Eigen::Vector3d uk = (X - ck).normalized();
+    const double a1 = rho_min * std::cos(Dk);
+    if (std::isfinite(rho_min) && a1 > 0.0 && rho_max > a1) {
+      const double tan_k = std::tan(Dk);
+      reg.near = ck + a1 * uk;
+      reg.far = ck + rho_max * uk;
+      reg.near_radius = a1 * tan_k;
+      reg.radius = rho_max * tan_k;
+      reg.far_clamped = clamp;
+    }
+  }
   return out;
+}
+
+double radius_at(const PositionInterval& r, double s) {
+  if (!(r.near_radius >= 0.0)) return r.radius;
+  return r.near_radius + std::clamp(s, 0.0, 1.0) * (r.radius - r.near_radius);
+}
+
+bool clip_to_heights(PositionInterval& r, double z_min_m, double z_max_m) {
+  // Points of the region at s lie within radius_at(s) of the axis point: heights z(s) -+ radius_at(s), both
+  // linear in s. Keep the s where that band meets [z_min, z_max].
+  const double rn = radius_at(r, 0.0), rf = radius_at(r, 1.0);
+  const double zn = r.near.z(), zf = r.far.z();
+  double lo = 0.0, hi = 1.0;
+  const auto keep_where_le = [&](double c0, double c1, double bound) {  // c0 + c1 s <= bound
+    if (std::abs(c1) < 1e-15) {
+      if (c0 > bound) hi = -1.0;
+      return;
+    }
+    const double s = (bound - c0) / c1;
+    if (c1 > 0.0) hi = std::min(hi, s);
+    else lo = std::max(lo, s);
+  };
+  keep_where_le(zn - rn, (zf - zn) - (rf - rn), z_max_m);     // lowest point of the band at or below z_max
+  keep_where_le(-(zn + rn), -((zf - zn) + (rf - rn)), -z_min_m);  // highest point at or above z_min
+  if (!(hi >= lo) || (lo <= 0.0 && hi >= 1.0)) return false;
+  const Eigen::Vector3d d = r.far - r.near;
+  const Eigen::Vector3d near = r.near + lo * d, far = r.near + hi * d;
+  const double r_lo = radius_at(r, lo), r_hi = radius_at(r, hi);
+  r.near = near;
+  r.far = far;
+  if (r.near_radius >= 0.0) r.near_radius = r_lo;
+  r.radius = std::max(r_lo, r_hi);
+  if (hi < 1.0) r.far_clamped = false;  // the far end is now bounded by the heights, not by the range limit
+  return true;
 }
 
 Expected<PositionInterval, SingleCameraErrc> single_camera_interval(const CameraCalibration& camera,

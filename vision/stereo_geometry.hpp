@@ -50,7 +50,19 @@ struct PositionInterval {
   PositionSource source = PositionSource::kStereo;
   std::int8_t camera = -1;           // kSingleCamera: which camera's ray (0 or 1)
   bool far_clamped = false;          // the far end was cut at the workspace limit (depth not bounded by the data)
+  // A cone's frustum (triangulate()): the radius grows linearly from near_radius at `near` to `radius` at `far`.
+  // Negative: `radius` everywhere. `radius` is the largest, so a consumer that ignores the taper stays
+  // conservative; one that splits the stretch (the chain's columns) uses radius_at().
+  double near_radius = -1.0;
 };
+
+// Radius of region r at s in [0, 1] along near-far (the taper, or the uniform radius).
+[[nodiscard]] double radius_at(const PositionInterval& r, double s);
+
+// Cuts region r to the stretch whose points can lie at a person's heights [z_min, z_max] (WorkspaceLimits: the
+// located point is a body point, so it is never above z_max). Keeps r unchanged when no stretch fits (an estimate
+// outside the workspace is evidence of a wrong match, never a reason to drop the person). Returns whether it cut.
+bool clip_to_heights(PositionInterval& r, double z_min_m, double z_max_m);
 
 // Pixel error bound of a measured point: detection error plus calibration error, per camera.
 struct PixelNoise {
