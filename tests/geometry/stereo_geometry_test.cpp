@@ -187,6 +187,120 @@ TEST(Triangulate, DistanceLowerBoundNeverExceedsTheTruth) {
   EXPECT_GE(worst_margin, 0.0);
 }
 
+// The region as the union of balls of radius radius_at(s) around near + s (far - near): contains p when p's
+// projection onto the axis lies on the stretch and p is within the radius there (how triangulate()'s frustum is
+// built; for a uniform region this is a sub-case of contains()). A far-clamped region may leave points beyond its far
+// end out (past the workspace limit).
+bool contains_tapered(const PositionInterval& r, const Eigen::Vector3d& p, double tol = 1e-9) {
+  const Eigen::Vector3d d = r.far - r.near;
+  const double l2 = d.squaredNorm();
+  const double s = l2 > 0.0 ? (p - r.near).dot(d) / l2 : 0.0;
+  if (s > 1.0 && r.far_clamped) return true;
+  const double sc = std::clamp(s, 0.0, 1.0);
+  return (p - (r.near + sc * d)).norm() <= radius_at(r, sc) + tol;
+}
+
+TEST(Triangulate, TaperedRegionContainsTheTruthForEveryErrorWithinTheBound) {
+  // As RegionContainsTheTruthForEveryErrorWithinTheBound, with the taper taken at its word (the near end's radius
+  // is much smaller than the far end's), and farther points: 4.5 and 8 m, where the depth is barely bounded.
+  const StereoRig rig = test::test_rig();
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  const std::array<PixelNoise, 2> noise{PixelNoise{0.7, 2.0}, PixelNoise{0.7, 2.0}};
+  std::vector<Eigen::Vector3d> pts = person_points();
+  for (double range : {4.5, 8.0})
+    for (int az = 0; az < 12; ++az)
+      for (double z : {1.0, 1.7}) {
+        const double a = (az * 30.0 + 11.0) * kDeg;
+        pts.emplace_back(range * std::cos(a), range * std::sin(a), z);
+      }
+  int tested = 0, tapered = 0, clipped = 0;
+  for (const Eigen::Vector3d& p : pts) {
+    if (!project(rig, 0, p) || !project(rig, 1, p)) continue;
+    const auto px = pixels_of(rig, p);
+    for (int trial = 0; trial < 40; ++trial) {
+      std::array<Eigen::Vector2d, 2> noisy = px;
+      for (auto& q : noisy) {
+        const double rad = trial % 4 == 0 ? 2.0 : 2.0 * std::sqrt(uni(rng));
+        const double phi = 2.0 * M_PI * uni(rng);
+        q += rad * Eigen::Vector2d(std::cos(phi), std::sin(phi));
+      }
+      const auto r = triangulate(rig, noisy, noise, TriangulationParams{});
+      if (!r) continue;
+      ++tested;
+      const PositionInterval& reg = r->region;
+      if (reg.near_radius >= 0.0) {
+        ++tapered;
+        EXPECT_LE(reg.near_radius, reg.radius);
+      }
+      EXPECT_TRUE(contains_tapered(reg, p)) << "truth " << p.transpose() << " near " << reg.near.transpose()
+                                            << " far " << reg.far.transpose() << " r " << reg.near_radius << " .. "
+                                            << reg.radius;
+      // Cut to a person's heights (the truth is at 0.47-1.7 m): still contains it.
+      PositionInterval cut = reg;
+      clipped += clip_to_heights(cut, 0.0, 2.3) ? 1 : 0;
+      EXPECT_TRUE(contains_tapered(cut, p)) << "truth " << p.transpose() << " outside the height-cut region";
+    }
+  }
+  EXPECT_GT(tested, 5000);
+  EXPECT_GT(tapered, tested * 9 / 10);
+  EXPECT_GT(clipped, 100);  // the far points' regions do reach above 2.3 m
+}
+
+TEST(Triangulate, FarLowerBoundIsWithinTheAngularErrorOfTheIdealBound) {
+  // Reference: the ideal lower bound, min over every point whose directions from both cameras lie within the
+  // angular error bound (bound_px times the lens' angle per pixel) of the true directions, of its distance to the
+  // robot, found by brute force (points along camera 0's error cone, kept when inside camera 1's). The region's
+  // bound must not exceed it (conservative) and may lie below it only by what a cone cover of one camera's error
+  // costs at the near end: the cone's radius there, range * angle, twice for margin.
+  const StereoRig rig = test::test_rig();
+  auto model = safety::RobotModel::create(safety::RobotGeometry{});
+  ASSERT_TRUE(model);
+  const auto pose = model->pose(std::array<double, 7>{});
+  ASSERT_TRUE(pose);
+  const double bound = 2.0;
+  const std::array<PixelNoise, 2> noise{PixelNoise{0.7, bound}, PixelNoise{0.7, bound}};
+  int n = 0;
+  for (double range : {2.5, 3.5, 4.5, 6.0}) {
+    for (double az_deg : {60.0, 90.0, 120.0, 250.0}) {
+      const Eigen::Vector3d p(range * std::cos(az_deg * kDeg), range * std::sin(az_deg * kDeg), 1.6);
+      const auto px = pixels_of(rig, p);
+      const auto r = triangulate(rig, px, noise, TriangulationParams{});
+      ASSERT_TRUE(r) << p.transpose() << ": " << to_string(r.error());
+      std::array<Eigen::Vector3d, 2> c, u;
+      std::array<double, 2> delta{};
+      for (std::size_t i = 0; i < 2; ++i) {
+        c[i] = rig.cameras[i].T_robot_camera.translation();
+        u[i] = (p - c[i]).normalized();
+        delta[i] = bound * *pixel_angle_rad(rig.cameras[i].model, px[i]);
+      }
+      // Brute force over camera 0's cone: directions on a polar grid within delta0, ranges 0.2 .. 3 x range.
+      const Eigen::Vector3d e1 = u[0].unitOrthogonal(), e2 = u[0].cross(e1);
+      double ideal = 1e9;
+      for (int ir = 0; ir <= 6; ++ir)
+        for (int ia = 0; ia < 24; ++ia) {
+          const double off = delta[0] * ir / 6.0, phi = 2.0 * M_PI * ia / 24.0;
+          const Eigen::Vector3d dir =
+              (std::cos(off) * u[0] + std::sin(off) * (std::cos(phi) * e1 + std::sin(phi) * e2)).normalized();
+          for (double t = 0.2 * range; t <= 3.0 * range; t += 0.005) {
+            const Eigen::Vector3d q = c[0] + t * dir;
+            const double ang1 = std::acos(std::clamp((q - c[1]).normalized().dot(u[1]), -1.0, 1.0));
+            if (ang1 <= delta[1]) ideal = std::min(ideal, safety::point_robot_distance(q, *pose));
+          }
+        }
+      ASSERT_LT(ideal, 1e8);
+      const auto d = safety::min_distance(r->region, *pose);
+      ASSERT_TRUE(d);
+      const double slack = 2.0 * range * std::max(delta[0], delta[1]);
+      EXPECT_LE(d->lower_m, ideal + 1e-6) << p.transpose();
+      EXPECT_GE(d->lower_m, ideal - slack) << p.transpose() << " ideal " << ideal << " slack " << slack;
+      EXPECT_LE(d->lower_m, safety::point_robot_distance(p, *pose));
+      ++n;
+    }
+  }
+  EXPECT_EQ(n, 16);
+}
+
 TEST(Triangulate, CovarianceMatchesTheScatterOfNoisyEstimates) {
   // Propagated 1-sigma covariance vs. the sample covariance of estimates under Gaussian pixel noise.
   const StereoRig rig = test::test_rig();
