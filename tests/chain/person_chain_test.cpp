@@ -31,11 +31,16 @@ class Scene {
   const vision::StereoRig& rig() const { return rig_; }
   // Both frames at body position y (or no body when y is NaN); `visible[c]` false hides it from camera c.
   void render(double y, std::array<bool, 2> visible, std::array<cv::Mat3b, 2>& out) {
+    render(Eigen::Vector2d(0.0, y), visible, out);
+  }
+  // The same with the body at (x, y).
+  void render(const Eigen::Vector2d& xy, std::array<bool, 2> visible, std::array<cv::Mat3b, 2>& out) {
+    const double y = xy.y();
     for (std::size_t c = 0; c < 2; ++c) {
       bg_[c].copyTo(out[c]);
       if (std::isfinite(y) && visible[c]) {
         test::BodyCapsule body;
-        body.xy = Eigen::Vector2d(0.0, y);
+        body.xy = xy;
         body.radius = kBodyRadius;
         (void)test::draw_body(out[c], tables_[c], body, cv::Vec3b(40, 60, 170), cv::Vec3b(150, 140, 60));
       }
@@ -162,6 +167,69 @@ TEST(PersonChain, OneCameraBoundNeverAboveTruth) {
     }
   }
   EXPECT_GE(seen, 14);
+}
+
+// A person standing still far out and one near, both cameras seeing them. Truth: the capsule's distance to the base
+// box (the arm at zero joints is farther). The lower bound must never exceed it, and far out it must stay within
+// the error the geometry states: the depth shortfall of the near end, rho (delta0 + delta1) / parallax (first order:
+// the near end's rays are turned toward each other by both angular bounds), plus the radius of the error cone there
+// (rho max(delta)), plus the chain's body term (body_radius_m around the located head point) and one column step
+// (kColumnStep, the column a piece of the stretch is covered by). delta_i = the pixel bound (doubled for a held
+// pixel, coast_bound_factor) times the lens' angle per pixel at the head point. The body there is 4-5 m away: one
+// capsule as wide at its near end as at its far end put the bound within a metre of the robot (issue: soak scene).
+TEST(PersonChain, StandingPersonFarAndNearGetsABoundWithinTheGeometricError) {
+  struct Case {
+    Eigen::Vector2d xy;
+    bool far;
+  };
+  const double kBaseHalfLength = 0.35;
+  for (const Case& cs : {Case{{0.0, 4.5}, true}, Case{{2.6, 3.2}, true}, Case{{0.0, 1.3}, false}}) {
+    Scene scene;
+    PersonChain chain = make_chain(scene.rig());
+    const ChainConfig& cfg = chain.config();
+    std::array<cv::Mat3b, 2> fr;
+    // Distance of the capsule (radius 0.2) from the base box (half extents 0.35 x 0.30).
+    const double dx = std::max(0.0, std::abs(cs.xy.x()) - kBaseHalfLength);
+    const double dy = std::max(0.0, std::abs(cs.xy.y()) - kBaseHalfWidth);
+    const double truth = std::hypot(dx, dy) - kBodyRadius;
+    // The head point the chain locates: the top of the capsule (1.75 m), on its side toward the rig.
+    const Eigen::Vector3d head(cs.xy.x(), cs.xy.y(), 1.75);
+    int checked = 0, stereo = 0;
+    for (int f = 0; f < kEnter + 24; ++f) {
+      const bool present = f >= kEnter;
+      scene.render(present ? cs.xy : Eigen::Vector2d(0.0, std::numeric_limits<double>::quiet_NaN()), {true, true},
+                   fr);
+      const MonoTime t = vision::test::frame_time(f);
+      ASSERT_TRUE(chain.process(fr[0], t, fr[1], t, kZero)) << "frame " << f;
+      if (f < kEnter + 4) continue;
+      const ChainResult& r = chain.result();
+      ASSERT_EQ(r.persons.size(), 1u) << "frame " << f;
+      const PersonEstimate& p = r.persons[0];
+      ++checked;
+      EXPECT_LE(p.distance.lower_m, truth) << "frame " << f << " at " << cs.xy.transpose();
+      if (!cs.far || p.input.cameras != 2) continue;
+      ++stereo;
+      std::array<double, 2> delta{};
+      std::array<Eigen::Vector3d, 2> c;
+      for (std::size_t k = 0; k < 2; ++k) {
+        c[k] = scene.rig().cameras[k].T_robot_camera.translation();
+        const auto px = test::project(scene.rig(), static_cast<int>(k), head);
+        ASSERT_TRUE(px);
+        const double bound = cfg.pixel_noise.bound_px * (p.held[k] ? cfg.coast_bound_factor : 1.0);
+        delta[k] = bound * *vision::pixel_angle_rad(scene.rig().cameras[k].model, *px);
+      }
+      const double rho = (head - 0.5 * (c[0] + c[1])).norm();
+      const double parallax = std::acos((head - c[0]).normalized().dot((head - c[1]).normalized()));
+      const double error = rho * (delta[0] + delta[1]) / parallax + rho * std::max(delta[0], delta[1]) +
+                           cfg.body_radius_m + 0.20;
+      EXPECT_GE(p.distance.lower_m, truth - error)
+          << "frame " << f << " at " << cs.xy.transpose() << " truth " << truth << " error " << error;
+    }
+    EXPECT_EQ(checked, 20) << cs.xy.transpose();
+    if (cs.far) {
+      EXPECT_GE(stereo, 15) << cs.xy.transpose();
+    }
+  }
 }
 
 TEST(PersonChain, ErrorsClearTheResult) {
