@@ -235,7 +235,9 @@ empty_scene() {
 
 # One attempt of a timed scene event: the daemon (re)started on scene $1 ($USE_SCENE_DONE: already started once),
 # the arm RUNNING within $2 s (before the event), then a STOP/FAULT command with a cause matching $3 (ERE on the
-# timeline's "cause":N,) accepted within $4 s. Returns 1 if the daemon was not running when the event came (it had
+# timeline's "cause":N,) accepted before the scene's clock reaches $4 s (the event's end plus the detection time:
+# waiting longer cannot show the event any more, so a missed one fails the attempt at once instead of after a fixed
+# wait). Returns 1 if the daemon was not running when the event came (it had
 # latched another fault before, fail closed, as TCG stalls on a loaded host make it do): the caller may try again
 # with a fresh start. Sets EV_MARK (the RUN line), EV_CMD (the command line), EV_EXEC_US (the daemon's exec time).
 scene_event_attempt() {
@@ -248,7 +250,11 @@ scene_event_attempt() {
   try_arm_running "$2" || { say "attempt: the arm was not RUNNING within $2 s (daemon: $(prop StatusText))"; return 1; }
   EV_MARK="$(tl_line "$m" '"event":"command","cmd":"RUN"')"
   [ -n "$EV_MARK" ] || { say "attempt: no RUN accepted after the restart"; return 1; }
-  tl_wait "$EV_MARK" "\"event\":\"command\",\"cmd\":\"(STOP|FAULT)\".*\"cause\":($3)," "$4" &
+  # Seconds left until scene time $4 (the scene's clock origin from the daemon's start-up line; /proc/uptime is the
+  # same clock in the guest); at least 10 s, and from the exec time if the line is missing.
+  o="$(scene_origin)"; [ -n "$o" ] || o="$(awk -v e="$EV_EXEC_US" 'BEGIN { printf "%.3f", e / 1e6 }')"
+  left="$(awk -v o="$o" -v e="$4" -v u="$(cut -d' ' -f1 /proc/uptime)" 'BEGIN { l = int(o + e - u) + 1; print (l < 10 ? 10 : l) }')"
+  tl_wait "$EV_MARK" "\"event\":\"command\",\"cmd\":\"(STOP|FAULT)\".*\"cause\":($3)," "$left" &
   if ! reset_while $!; then
     say "attempt: no STOP/FAULT with cause $3; commands since RUN:"; tl_since "$EV_MARK" | grep '"event":"command"' | tail -n 4
     return 1
@@ -266,6 +272,10 @@ scene_event_attempt() {
     return 1
   fi
   [ "$chain" = "$EV_CMD" ] || say "stopped from RUN by: $chain; $gap s later: $EV_CMD"
+}
+# The running daemon's scene clock origin (monotonic s, from its start-up line; empty if not logged yet).
+scene_origin() {
+  journalctl -u "$U" _PID="$(main_pid)" --no-pager | sed -n 's/.*scene clock origin at monotonic \([0-9.]*\) s.*/\1/p' | tail -n 1
 }
 # Up to 3 attempts of scene_event_attempt (same arguments); fails the row if none shows the event.
 scene_event() {
@@ -305,7 +315,7 @@ can_protective_stop() {
     n > 0 && $1 == "speed_mps" { v[n] = $3 } n > 0 && $1 == "wait_s" { w[n] = 1 }
     END { t = 0; for (i = 2; i <= n; i++) { t += sqrt((x[i]-x[i-1])^2 + (y[i]-y[i-1])^2) / v[i]; if (w[i]) { printf "%.3f", t; exit } } }' "$scene")"
   [ -n "$reach" ] || fail "cannot read the person's path from the scene"
-  scene_event hil_walk_in_now.toml 50 2 120  # RUN before the person enters (50 s after the start)
+  scene_event hil_walk_in_now.toml 50 2 75  # RUN before the person enters (50 s after the start)
   exec_us="$EV_EXEC_US"; stop="$EV_CMD"
   say "daemon started (exec at monotonic $exec_us us); the person enters 50 s after its start and is closest $reach s later"
   tl_first "$EV_MARK" '"event":"command","cmd":"SLOW"' || true
@@ -330,7 +340,7 @@ can_protective_stop() {
 }
 
 # Latency on the bus from a frame's arrival to safetyd's STOP frame: the arm controller reports a fault of its own
-# (--arm-fault internal_fault, eight 3 s windows 30 s apart, on the empty scene); the daemon must answer it with
+# (--arm-fault internal_fault, twelve 3 s windows 15 s apart, on the empty scene); the daemon must answer it with
 # FAULT/STOP. hil_probe
 # stop-latency measures the kernel RX stamp of the first ArmState frame saying FAULT to that of the first STOP/FAULT
 # command frame (one socket, one clock), only when the daemon had commanded motion for a second before. Five
@@ -341,7 +351,10 @@ can_stop_latency() {
   id -nG root | grep -qw safetyd-operators || usermod -aG safetyd-operators root ||
     fail "cannot make root an operator"
   w=""
-  for t in 60 90 120 150 180 210 240 270; do w="$w --arm-fault internal_fault@$t+3"; done
+  # A window every 15 s from 40 s (after the daemon's restart and first RUN): a sample needs the fault (3 s), the
+  # reset and RUN again for 1 s; a window that finds the arm not running is skipped by hil_probe, and the next one
+  # comes 15 s later (it was 30 s: half the row's time was waiting). Twelve windows for five samples.
+  for t in 40 55 70 85 100 115 130 145 160 175 190 205; do w="$w --arm-fault internal_fault@$t+3"; done
   empty_scene
   use_scene hil_empty.toml "$w"
   : >/tmp/lat.out
@@ -474,7 +487,7 @@ sigkill_arm_stopped() {
 camera_frozen() {
   cp /etc/safetyd/hil_walk_in_stop.toml /etc/safetyd/hil_camera_faults.toml
   printf '\n[[camera_fault]]\ncamera = 1\nkind = "freeze"\nstart_s = 40.0\nend_s = 50.0\n' >>/etc/safetyd/hil_camera_faults.toml
-  scene_event hil_camera_faults.toml 40 4098 90  # RUN before the freeze (40 s after the start)
+  scene_event hil_camera_faults.toml 40 4098 65  # RUN before the freeze (40 s after the start)
   echo "$EV_CMD"
   m3="$(tl_line "$EV_MARK" '"event":"command","cmd":"(STOP|FAULT)".*"cause":4098,')"
   tl_wait "$m3" "$STOPPED" 10 || fail "the arm did not stop"
@@ -485,7 +498,7 @@ camera_covered() {
   # was stopped for another cause when the cover came (scene_event).
   cp /etc/safetyd/hil_walk_in_stop.toml /etc/safetyd/hil_camera_covered.toml
   printf '\n[[camera_fault]]\ncamera = 0\nkind = "cover"\nstart_s = 40.0\nend_s = 50.0\n' >>/etc/safetyd/hil_camera_covered.toml
-  scene_event hil_camera_covered.toml 40 4099 90
+  scene_event hil_camera_covered.toml 40 4099 65
   echo "$EV_CMD"
   m3="$(tl_line "$EV_MARK" '"event":"command","cmd":"(STOP|FAULT)".*"cause":4099,')"
   tl_wait "$m3" "$STOPPED" 10 || fail "the arm did not stop"
@@ -499,7 +512,7 @@ camera_frames_stop() {
   sc=/etc/safetyd/hil_camera_stop.toml
   cp /etc/safetyd/hil_walk_in_stop.toml "$sc"
   printf '\n[[camera_fault]]\ncamera = 0\nkind = "stop"\nstart_s = 40.0\nend_s = 50.0\n' >>"$sc"
-  scene_event hil_camera_stop.toml 40 4097 90  # RUN before the camera goes silent (40 s after the start)
+  scene_event hil_camera_stop.toml 40 4097 65  # RUN before the camera goes silent (40 s after the start)
   exec_us="$EV_EXEC_US"; cmd="$EV_CMD"; echo "$cmd"
   m2="$EV_MARK"
   m3="$(tl_line "$m2" '"event":"command","cmd":"(STOP|FAULT)".*"cause":4097,')"
