@@ -239,7 +239,8 @@ empty_scene() {
 # waiting longer cannot show the event any more, so a missed one fails the attempt at once instead of after a fixed
 # wait). Returns 1 if the daemon was not running when the event came (it had
 # latched another fault before, fail closed, as TCG stalls on a loaded host make it do): the caller may try again
-# with a fresh start. Sets EV_MARK (the RUN line), EV_CMD (the command line), EV_EXEC_US (the daemon's exec time).
+# with a fresh start. Sets EV_MARK (the RUN line), EV_CMD (the command line), EV_STOP_FROM (the line of the first
+# stop after the last RUN/SLOW), EV_EXEC_US (the daemon's exec time).
 scene_event_attempt() {
   if [ -z "${USE_SCENE_DONE:-}" ]; then
     use_scene "$1"; USE_SCENE_DONE=1; m="$RESTART_MARK"
@@ -272,6 +273,10 @@ scene_event_attempt() {
     return 1
   fi
   [ "$chain" = "$EV_CMD" ] || say "stopped from RUN by: $chain; $gap s later: $EV_CMD"
+  # The line of that first stop: the arm's standstill is looked for from there, since with a chain it may have
+  # stopped before the row's own cause arrived (no RUN/SLOW lies between them, so it cannot have moved again).
+  EV_STOP_FROM="$(awk -v a="$EV_MARK" -v b="$ev_line" 'NR >= a && NR <= b && /"event":"command"/ {
+    if ($0 ~ /"cmd":"(RUN|SLOW)"/) f = 0; else if (!f) f = NR } END { print f }' "$TL")"
 }
 # The running daemon's scene clock origin (monotonic s, from its start-up line; empty if not logged yet).
 scene_origin() {
@@ -320,7 +325,7 @@ can_protective_stop() {
   say "daemon started (exec at monotonic $exec_us us); the person enters 50 s after its start and is closest $reach s later"
   tl_first "$EV_MARK" '"event":"command","cmd":"SLOW"' || true
   echo "$stop"
-  m3="$(tl_line "$EV_MARK" '"event":"command","cmd":"STOP".*"cause":2,')"
+  m3="$EV_STOP_FROM"  # the arm's standstill from the first stop of the chain on
   tl_wait "$m3" "$STOPPED" 10 || fail "the arm did not stop"
   st="$(tl_first "$m3" "$STOPPED")"
   echo "$st"
@@ -489,7 +494,7 @@ camera_frozen() {
   printf '\n[[camera_fault]]\ncamera = 1\nkind = "freeze"\nstart_s = 40.0\nend_s = 50.0\n' >>/etc/safetyd/hil_camera_faults.toml
   scene_event hil_camera_faults.toml 40 4098 65  # RUN before the freeze (40 s after the start)
   echo "$EV_CMD"
-  m3="$(tl_line "$EV_MARK" '"event":"command","cmd":"(STOP|FAULT)".*"cause":4098,')"
+  m3="$EV_STOP_FROM"  # the arm's standstill from the first stop of the chain on
   tl_wait "$m3" "$STOPPED" 10 || fail "the arm did not stop"
   tl_first "$m3" "$STOPPED"
 }
@@ -500,7 +505,7 @@ camera_covered() {
   printf '\n[[camera_fault]]\ncamera = 0\nkind = "cover"\nstart_s = 40.0\nend_s = 50.0\n' >>/etc/safetyd/hil_camera_covered.toml
   scene_event hil_camera_covered.toml 40 4099 65
   echo "$EV_CMD"
-  m3="$(tl_line "$EV_MARK" '"event":"command","cmd":"(STOP|FAULT)".*"cause":4099,')"
+  m3="$EV_STOP_FROM"  # the arm's standstill from the first stop of the chain on
   tl_wait "$m3" "$STOPPED" 10 || fail "the arm did not stop"
   tl_first "$m3" "$STOPPED"
 }
@@ -515,7 +520,7 @@ camera_frames_stop() {
   scene_event hil_camera_stop.toml 40 4097 65  # RUN before the camera goes silent (40 s after the start)
   exec_us="$EV_EXEC_US"; cmd="$EV_CMD"; echo "$cmd"
   m2="$EV_MARK"
-  m3="$(tl_line "$m2" '"event":"command","cmd":"(STOP|FAULT)".*"cause":4097,')"
+  m3="$EV_STOP_FROM"  # the arm's standstill from the first stop of the chain on
   tl_wait "$m3" "$STOPPED" 10 || fail "the arm did not stop"
   st="$(tl_first "$m3" "$STOPPED")"; echo "$st"
   clock0="$(head -n 1 "$TL" | jnum clock_s)"
