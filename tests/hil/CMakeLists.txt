@@ -113,8 +113,10 @@ if(_hil_safetyd AND _hil_armsim AND _hil_safetyctl)
                      # Pristine copy: the rows of hil-gpio.sh start from it (earlier rows edit robot.toml).
                      --file ${_g}/safetyd-hil.toml:/usr/share/hil/safetyd-hil.toml
                      --file ${_g}/hil_walk_in_stop.toml:/etc/safetyd/hil_walk_in_stop.toml)
-  # The fault matrix shares one boot: about 10-15 min of guest time on a loaded host (docs/hil.md).
-  set_tests_properties(hil.daemon.boot PROPERTIES ENVIRONMENT SAFETYD_HIL_BOOT_TIMEOUT=1400)
+  # The fault matrix shares one boot: about 25-30 min of guest time on this loaded 2-core host (docs/hil.md: the rows
+  # before the fault matrix about 300 s, the registered fault and GPIO rows 1250-1400 s with their retries). Twice
+  # that (rounded up) for a slower CI host: 3600 s for QEMU; ctest's limit adds a fresh machine's image build (~5 min).
+  set_tests_properties(hil.daemon.boot PROPERTIES TIMEOUT 4000 ENVIRONMENT SAFETYD_HIL_BOOT_TIMEOUT=3600)
 endif()
 
 # The judge itself: a failing check, a forged RESULT line followed by a kernel crash, and a hung guest must each
