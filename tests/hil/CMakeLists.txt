@@ -114,7 +114,7 @@ if(_hil_safetyd AND _hil_armsim AND _hil_safetyctl)
                      --file ${_g}/safetyd-hil.toml:/usr/share/hil/safetyd-hil.toml
                      --file ${_g}/hil_walk_in_stop.toml:/etc/safetyd/hil_walk_in_stop.toml)
   # The fault matrix shares one boot: about 25-30 min of guest time on this loaded 2-core host (docs/hil.md: the rows
-  # before the fault matrix about 300 s, the registered fault and GPIO rows 1250-1400 s with their retries). Twice
+  # before the fault matrix about 300 s, the registered fault and GPIO rows 1330-1485 s with their retries). Twice
   # that (rounded up) for a slower CI host: 3600 s for QEMU; ctest's limit adds a fresh machine's image build (~5 min).
   set_tests_properties(hil.daemon.boot PROPERTIES TIMEOUT 4000 ENVIRONMENT SAFETYD_HIL_BOOT_TIMEOUT=3600)
 endif()
