@@ -42,12 +42,14 @@ class PipelineThreadMatCounter final : public cv::MatAllocator {
   std::thread::id thread_;
 };
 
-// Under ThreadSanitizer (tsan stage) a step runs several times slower than the wall-clock deadlines of the config
-// allow, so the scene would end in deadline faults instead of the protective stop the test counts. The pipeline
-// then gets a clock that runs this many times slower than the steady clock: every deadline and timeout scales
-// with it, the decisions stay those of the scene.
+// Under the sanitizers (dev: ASan+UBSan, tsan stage) a step runs several times slower than the wall-clock deadlines
+// of the config allow, so on a loaded host the scene ends in deadline faults instead of the protective stop the
+// test counts. The pipeline then gets a clock that runs this many times slower than the steady clock: every
+// deadline and timeout scales with it, the decisions stay those of the scene.
 #if defined(__SANITIZE_THREAD__)
 constexpr std::int64_t kClockSlowdown = 10;
+#elif defined(__SANITIZE_ADDRESS__)
+constexpr std::int64_t kClockSlowdown = 4;
 #else
 constexpr std::int64_t kClockSlowdown = 1;
 #endif
