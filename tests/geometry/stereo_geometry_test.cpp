@@ -26,6 +26,17 @@ std::array<Eigen::Vector2d, 2> pixels_of(const StereoRig& rig, const Eigen::Vect
   return {a.value_or(Eigen::Vector2d::Zero()), b.value_or(Eigen::Vector2d::Zero())};
 }
 
+// Both pixels moved uniformly within the disc of radius 2 px (the tests' bound), every 4th trial exactly on its rim.
+std::array<Eigen::Vector2d, 2> perturbed_in_bound(std::array<Eigen::Vector2d, 2> px, int trial, std::mt19937& rng) {
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  for (auto& q : px) {
+    const double rad = trial % 4 == 0 ? 2.0 : 2.0 * std::sqrt(uni(rng));
+    const double phi = 2.0 * M_PI * uni(rng);
+    q += rad * Eigen::Vector2d(std::cos(phi), std::sin(phi));
+  }
+  return px;
+}
+
 double incidence_deg(const StereoRig& rig, int i, const Eigen::Vector3d& p) {
   const Eigen::Vector3d q = rig.cameras[static_cast<std::size_t>(i)].T_robot_camera.inverse() * p;
   return std::atan2(q.head<2>().norm(), q.z()) / kDeg;
@@ -113,20 +124,13 @@ TEST(Triangulate, RejectsParallelRaysAndRaysMeetingBehind) {
 TEST(Triangulate, RegionContainsTheTruthForEveryErrorWithinTheBound) {
   const StereoRig rig = test::test_rig();
   std::mt19937 rng(42);
-  std::uniform_real_distribution<double> uni(0.0, 1.0);
   const std::array<PixelNoise, 2> noise{PixelNoise{0.7, 2.0}, PixelNoise{0.7, 2.0}};
   int tested = 0, clamped = 0;
   for (const Eigen::Vector3d& p : person_points()) {
     if (!project(rig, 0, p) || !project(rig, 1, p)) continue;
     const auto px = pixels_of(rig, p);
     for (int trial = 0; trial < 40; ++trial) {
-      std::array<Eigen::Vector2d, 2> noisy = px;
-      for (auto& q : noisy) {
-        // Uniform in the disc of radius bound, a quarter of the trials exactly on its rim.
-        const double rad = trial % 4 == 0 ? 2.0 : 2.0 * std::sqrt(uni(rng));
-        const double phi = 2.0 * M_PI * uni(rng);
-        q += rad * Eigen::Vector2d(std::cos(phi), std::sin(phi));
-      }
+      const std::array<Eigen::Vector2d, 2> noisy = perturbed_in_bound(px, trial, rng);
       const auto r = triangulate(rig, noisy, noise, TriangulationParams{});
       if (!r) {
         // Only the geometric rejections are acceptable for a true match with in-bound noise (a noisy pixel at
@@ -205,7 +209,6 @@ TEST(Triangulate, TaperedRegionContainsTheTruthForEveryErrorWithinTheBound) {
   // is much smaller than the far end's), and farther points: 4.5 and 8 m, where the depth is barely bounded.
   const StereoRig rig = test::test_rig();
   std::mt19937 rng(11);
-  std::uniform_real_distribution<double> uni(0.0, 1.0);
   const std::array<PixelNoise, 2> noise{PixelNoise{0.7, 2.0}, PixelNoise{0.7, 2.0}};
   std::vector<Eigen::Vector3d> pts = person_points();
   for (double range : {4.5, 8.0})
@@ -219,12 +222,7 @@ TEST(Triangulate, TaperedRegionContainsTheTruthForEveryErrorWithinTheBound) {
     if (!project(rig, 0, p) || !project(rig, 1, p)) continue;
     const auto px = pixels_of(rig, p);
     for (int trial = 0; trial < 40; ++trial) {
-      std::array<Eigen::Vector2d, 2> noisy = px;
-      for (auto& q : noisy) {
-        const double rad = trial % 4 == 0 ? 2.0 : 2.0 * std::sqrt(uni(rng));
-        const double phi = 2.0 * M_PI * uni(rng);
-        q += rad * Eigen::Vector2d(std::cos(phi), std::sin(phi));
-      }
+      const std::array<Eigen::Vector2d, 2> noisy = perturbed_in_bound(px, trial, rng);
       const auto r = triangulate(rig, noisy, noise, TriangulationParams{});
       if (!r) continue;
       ++tested;
