@@ -22,6 +22,7 @@
 #include "daemon/decision_log_writer.hpp"
 #include "daemon/demo_recorder.hpp"
 #include "daemon/incident_writer.hpp"
+#include "daemon/realtime.hpp"
 #include "daemon/safety_wiring.hpp"
 #include "safety/monitor.hpp"
 #include "safety/person_chain.hpp"
@@ -427,7 +428,8 @@ Expected<std::unique_ptr<Pipeline>, std::string> make_pipeline(const config::Dae
       auto source = std::make_unique<drivers::ThreadedSimStereoSource>(*simulator, timing, cfg.diagnostics.camera_timeout);
       if (c.sim_render_fifo_priority > 0) {
         // The simulated cameras, like real ones, must not be delayed by the host's other work (soaks).
-        if (auto r = source->set_render_fifo_priority(c.sim_render_fifo_priority); !r) return unexpected(r.error());
+        if (auto r = set_fifo_priority(source->render_thread(), c.sim_render_fifo_priority); !r)
+          return unexpected("simulator render thread: " + r.error());
       }
       sim_source = source.get();
       parts.stereo = std::move(source);

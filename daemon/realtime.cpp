@@ -19,10 +19,12 @@ Expected<void, std::string> lock_memory() {
   return {};
 }
 
-Expected<void, std::string> set_fifo_priority(int priority) {
+Expected<void, std::string> set_fifo_priority(int priority) { return set_fifo_priority(::pthread_self(), priority); }
+
+Expected<void, std::string> set_fifo_priority(std::thread::native_handle_type thread, int priority) {
   sched_param p{};
   p.sched_priority = priority;
-  const int rc = ::pthread_setschedparam(::pthread_self(), SCHED_FIFO, &p);
+  const int rc = ::pthread_setschedparam(thread, SCHED_FIFO, &p);
   if (rc != 0) {
     return unexpected("SCHED_FIFO priority " + std::to_string(priority) + " refused: " + std::strerror(rc) +
                       " (raise LimitRTPRIO= or set daemon.sched_fifo_priority = 0)");

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "core/expected.hpp"
@@ -11,8 +12,9 @@ namespace safetyd::daemon {
 
 // mlockall(MCL_CURRENT | MCL_FUTURE): no page faults on the frame path after start-up.
 [[nodiscard]] Expected<void, std::string> lock_memory();
-// SCHED_FIFO at `priority` (1..99) for the calling thread.
+// SCHED_FIFO at `priority` (1..99) for the calling thread, or for `thread`.
 [[nodiscard]] Expected<void, std::string> set_fifo_priority(int priority);
+[[nodiscard]] Expected<void, std::string> set_fifo_priority(std::thread::native_handle_type thread, int priority);
 // Pins the calling thread to `cpus` (must be non-empty).
 [[nodiscard]] Expected<void, std::string> set_cpu_affinity(const std::vector<int>& cpus);
 

@@ -88,25 +88,11 @@ out = ["version = 1", 'name = "soak"', f'description = "soak, seed {seed}, {seco
 homes = [(-3.7, -3.7), (-3.7, 3.7), (4.7, 3.7), (4.7, -3.7), (-3.7, -1.8), (-3.7, 1.8), (4.7, -1.8), (4.7, 1.8)]
 people = [{"home": homes[i], "free_at": 0.0, "wps": [(homes[i], 1.0, 0.0)]} for i in range(8)]
 visits = 0
-t = rng.uniform(1.0, 5.0) if scene == "waiting" else seconds  # "visits": the loop below does not run
-while t < seconds - 20.0:
-    free = [p for p in people if p["free_at"] <= t and len(p["wps"]) <= 62]
-    if free:
-        p = rng.choice(free)
-        (hx, hy), _, _ = p["wps"][-1]
-        # the previous waypoint's wait lasts until this visit starts
-        last = p["wps"][-1]
-        p["wps"][-1] = (last[0], last[1], last[2] + (t - p["free_at"]))
-        ang = rng.uniform(0, 2 * math.pi)
-        r = rng.uniform(0.9, 3.8)
-        tx, ty = max(-3.5, min(4.5, r * math.cos(ang))), max(-3.5, min(3.5, r * math.sin(ang)))
-        v1, v2, wait = rng.uniform(0.6, 1.6), rng.uniform(0.8, 1.5), rng.uniform(1.0, 8.0)
-        d = math.hypot(tx - hx, ty - hy)
-        p["wps"].append(((tx, ty), v1, wait))
-        p["wps"].append(((hx, hy), v2, 0.0))
-        p["free_at"] = t + d / v1 + wait + d / v2 + 0.5
-        visits += 1
-    t += rng.uniform(12.0, 28.0)
+def target_point():
+    # a random point 0.3-3.5 m from the base's edge, inside the room
+    ang = rng.uniform(0, 2 * math.pi)
+    r = rng.uniform(0.9, 3.8)
+    return max(-3.5, min(4.5, r * math.cos(ang))), max(-3.5, min(3.5, r * math.sin(ang)))
 def edge_point():
     # 0.3 m inside a random wall of the room (x -4..5, y -4..4), away from the corners
     side = rng.randrange(4)
@@ -114,6 +100,24 @@ def edge_point():
     if side == 1: return (4.7, rng.uniform(-3.4, 3.4))
     if side == 2: return (rng.uniform(-3.4, 4.4), -3.7)
     return (rng.uniform(-3.4, 4.4), 3.7)
+if scene == "waiting":
+    t = rng.uniform(1.0, 5.0)
+    while t < seconds - 20.0:
+        free = [p for p in people if p["free_at"] <= t and len(p["wps"]) <= 62]
+        if free:
+            p = rng.choice(free)
+            (hx, hy), _, _ = p["wps"][-1]
+            # the previous waypoint's wait lasts until this visit starts
+            last = p["wps"][-1]
+            p["wps"][-1] = (last[0], last[1], last[2] + (t - p["free_at"]))
+            tx, ty = target_point()
+            v1, v2, wait = rng.uniform(0.6, 1.6), rng.uniform(0.8, 1.5), rng.uniform(1.0, 8.0)
+            d = math.hypot(tx - hx, ty - hy)
+            p["wps"].append(((tx, ty), v1, wait))
+            p["wps"].append(((hx, hy), v2, 0.0))
+            p["free_at"] = t + d / v1 + wait + d / v2 + 0.5
+            visits += 1
+        t += rng.uniform(12.0, 28.0)
 if scene == "visits":
     slot = seconds / 8.0
     for i, p in enumerate(people):
@@ -123,9 +127,7 @@ if scene == "visits":
         wps = [(cur, 1.0, 0.0)]
         t = t0
         while len(wps) <= 61:
-            ang = rng.uniform(0, 2 * math.pi)
-            r = rng.uniform(0.9, 3.8)
-            tx, ty = max(-3.5, min(4.5, r * math.cos(ang))), max(-3.5, min(3.5, r * math.sin(ang)))
+            tx, ty = target_point()
             back = edge_point()
             v1, v2, wait, pause = rng.uniform(0.6, 1.6), rng.uniform(0.8, 1.5), rng.uniform(1.0, 8.0), rng.uniform(2.0, 15.0)
             dur = math.hypot(tx - cur[0], ty - cur[1]) / v1 + wait + math.hypot(back[0] - tx, back[1] - ty) / v2 + pause

@@ -1,10 +1,5 @@
 #include "drivers/camera/sim_source.hpp"
 
-#include <pthread.h>
-#include <sched.h>
-
-#include <cstring>
-
 namespace safetyd::drivers {
 
 SimStereoSource::SimStereoSource(sim::Simulator& simulator, ReplayTiming timing) : sim_(&simulator), timing_(timing) {
@@ -54,14 +49,6 @@ Expected<void, CameraErrc> SimStereoSource::read_one(std::array<CameraFrame, 2>&
 ThreadedSimStereoSource::ThreadedSimStereoSource(sim::Simulator& simulator, ReplayTiming timing, Duration timeout)
     : inner_(simulator, timing), paced_(timing.pace), timeout_(timeout) {
   thread_ = std::thread([this] { run(); });
-}
-
-Expected<void, std::string> ThreadedSimStereoSource::set_render_fifo_priority(int priority) {
-  sched_param p{};
-  p.sched_priority = priority;
-  if (const int rc = ::pthread_setschedparam(thread_.native_handle(), SCHED_FIFO, &p); rc != 0)
-    return unexpected("simulator render thread: SCHED_FIFO " + std::to_string(priority) + " refused: " + std::strerror(rc));
-  return {};
 }
 
 ThreadedSimStereoSource::~ThreadedSimStereoSource() {

@@ -9,7 +9,6 @@
 #include <memory>
 #include <mutex>
 #include <optional>
-#include <string>
 #include <thread>
 
 #include "drivers/camera/camera_source.hpp"
@@ -63,9 +62,8 @@ class ThreadedSimStereoSource final : public StereoSource {
   [[nodiscard]] Expected<void, CameraErrc> read(std::array<CameraFrame, 2>& out) override;
   // The simulator's joint angles for the pair read() returned last (reader's thread only).
   [[nodiscard]] const std::array<double, 7>& last_joints() const { return joints_; }
-  // Runs the render thread (the stand-in for the camera hardware, which no host load can delay) at SCHED_FIFO
-  // `priority`; returns the OS error text when refused.
-  [[nodiscard]] Expected<void, std::string> set_render_fifo_priority(int priority);
+  // The render thread (the stand-in for the camera hardware), for the composition root's scheduling settings.
+  [[nodiscard]] std::thread::native_handle_type render_thread() { return thread_.native_handle(); }
 
  private:
   void run();
