@@ -1,6 +1,9 @@
 #include "config/calibration_formats.hpp"
 #include "config/calibration_io.hpp"
+#include "config/calibration_yaml_nodes.hpp"
+#include "config/strict_yaml.hpp"
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -527,83 +530,6 @@ void write_camera_node(cv::FileStorage& fs, const char* name, const vision::Kb4C
   fs << "}";
 }
 
-Expected<cv::Mat, ConfigError> read_fs_matrix(const std::string& path, const cv::FileNode& parent, const char* key,
-                                              const std::string& dotted, int rows, int cols) {
-  const cv::FileNode n = parent[key];
-  if (n.empty()) return unexpected(make_error(path, 0, ConfigErrc::kMissingKey, dotted, "required key is missing"));
-  if (!n.isMap()) return unexpected(make_error(path, 0, ConfigErrc::kWrongType, dotted, "expected an !!opencv-matrix"));
-  // The declared shape is checked before OpenCV allocates rows x cols (a corrupt "cols" made it allocate 48 GB:
-  // tests/fuzz/fuzz_camera_yaml); vectors may be written either way round.
-  const cv::FileNode nr = n["rows"], nc = n["cols"];
-  const bool vector_shape = rows == 1 || cols == 1;
-  if (!nr.isInt() || !nc.isInt() ||
-      !((static_cast<int>(nr) == rows && static_cast<int>(nc) == cols) ||
-        (vector_shape && static_cast<int>(nr) == cols && static_cast<int>(nc) == rows))) {
-    return unexpected(make_error(path, 0, ConfigErrc::kBadValue, dotted,
-                                 "expected a " + std::to_string(rows) + "x" + std::to_string(cols) + " matrix"));
-  }
-  cv::Mat m;
-  n >> m;
-  if (!m.empty() && m.rows == cols && m.cols == rows && (rows == 1 || cols == 1)) m = m.t();
-  if (m.rows != rows || m.cols != cols || m.channels() != 1)
-    return unexpected(make_error(path, 0, ConfigErrc::kBadValue, dotted,
-                                 "expected a " + std::to_string(rows) + "x" + std::to_string(cols) + " matrix"));
-  m.convertTo(m, CV_64F);
-  if (!cv::checkRange(m, true, nullptr, -1e12, 1e12))
-    return unexpected(make_error(path, 0, ConfigErrc::kBadValue, dotted, "contains NaN or Inf"));
-  return m;
-}
-
-Expected<vision::Kb4CameraD, ConfigError> read_camera_node(const std::string& path, const cv::FileNode& root,
-                                                           const char* name) {
-  const cv::FileNode n = root[name];
-  const std::string pre = std::string(name) + ".";
-  if (n.empty() || !n.isMap())
-    return unexpected(make_error(path, 0, ConfigErrc::kMissingKey, name, "required camera mapping is missing"));
-  if (const cv::FileNode m = n["model"]; !m.empty()) {
-    const std::string s = m.isString() ? m.string() : "";
-    if (s != "kannala_brandt4" && s != "equidistant")
-      return unexpected(make_error(path, 0, ConfigErrc::kBadValue, pre + "model",
-                                   "must be kannala_brandt4 or equidistant"));
-  }
-  const cv::FileNode w = n["image_width"];
-  const cv::FileNode h = n["image_height"];
-  if (w.empty() || !w.isInt()) return unexpected(make_error(path, 0, ConfigErrc::kMissingKey, pre + "image_width", "integer required"));
-  if (h.empty() || !h.isInt()) return unexpected(make_error(path, 0, ConfigErrc::kMissingKey, pre + "image_height", "integer required"));
-  auto K = read_fs_matrix(path, n, "camera_matrix", pre + "camera_matrix", 3, 3);
-  if (!K) return unexpected(K.error());
-  auto D = read_fs_matrix(path, n, "distortion_coefficients", pre + "distortion_coefficients", 4, 1);
-  if (!D) return unexpected(D.error());
-  const cv::Mat& k = *K;
-  if (std::abs(k.at<double>(0, 1)) > 1e-9 || std::abs(k.at<double>(1, 0)) > 1e-9 ||
-      std::abs(k.at<double>(2, 0)) > 1e-9 || std::abs(k.at<double>(2, 1)) > 1e-9 ||
-      std::abs(k.at<double>(2, 2) - 1.0) > 1e-9)
-    return unexpected(make_error(path, 0, ConfigErrc::kBadValue, pre + "camera_matrix", "must be [fx 0 cx; 0 fy cy; 0 0 1]"));
-  double max_deg = kDefaultMaxIncidenceDeg;
-  if (const cv::FileNode mi = n["max_incidence_deg"]; !mi.empty()) {
-    if (!mi.isReal() && !mi.isInt())
-      return unexpected(make_error(path, 0, ConfigErrc::kWrongType, pre + "max_incidence_deg", "expected a number"));
-    max_deg = static_cast<double>(mi);
-    if (!(max_deg > 0.0 && max_deg < 120.0))
-      return unexpected(make_error(path, 0, ConfigErrc::kOutOfRange, pre + "max_incidence_deg", "must be in (0, 120)"));
-  }
-  vision::Kb4Params<double> p;
-  p.width = static_cast<int>(w);
-  p.height = static_cast<int>(h);
-  if (p.width <= 0 || p.height <= 0 || p.width > 16384 || p.height > 16384)
-    return unexpected(make_error(path, 0, ConfigErrc::kOutOfRange, pre + "image_width", "image size must be in [1, 16384]"));
-  p.fx = k.at<double>(0, 0);
-  p.fy = k.at<double>(1, 1);
-  p.cx = k.at<double>(0, 2);
-  p.cy = k.at<double>(1, 2);
-  for (int i = 0; i < 4; ++i) p.k[static_cast<std::size_t>(i)] = D->at<double>(i, 0);
-  p.max_incidence = max_deg * kRadPerDeg;
-  const vision::Kb4CameraD m(p);
-  if (auto bad = m.validate())
-    return unexpected(make_error(path, 0, ConfigErrc::kBadValue, pre + "distortion_coefficients", model_error_text(*bad)));
-  return m;
-}
-
 // cv::FileStorage logs its own error for a missing file; report it once, our way, before opening. Text that
 // OpenCV's parser would crash or hang on is refused too (config::filestorage_text_problem).
 bool readable(const std::string& path) {
@@ -949,58 +875,109 @@ StereoCalibration stereo_from_rig(const vision::StereoRig& rig) {
   return s;
 }
 
+namespace {
+
+// The stereo file read by the strict calibration reader (config/strict_yaml.hpp), never by cv::FileStorage:
+// a calibration is untrusted text (docs/reliability.md). `name` names the source in messages.
+Expected<StereoCalibration, ConfigError> parse_stereo_impl(std::string_view text, const std::string& name) {
+  const auto first = text.find_first_not_of(" \t\r\n");
+  if (first != std::string_view::npos && (text[first] == '<' || text[first] == '{'))
+    return unexpected(make_error(name, 0, ConfigErrc::kSyntax, "",
+                                 "only YAML stereo calibration files are read (this looks like XML or JSON; OpenCV's "
+                                 "parser is not given untrusted text, docs/reliability.md)"));
+  auto doc = parse_strict_yaml(text);
+  if (!doc) return unexpected(make_error(name, doc.error().line, ConfigErrc::kSyntax, "", doc.error().message));
+  const YamlNode& root = *doc;
+  static constexpr std::string_view kKeys[] = {"format", "version", "camera_0", "camera_1", "R",
+                                               "T",      "baseline_m", "rms_px", "T_robot_camera0"};
+  for (std::size_t i = 0; i < root.names.size(); ++i) {
+    const std::string& k = root.names[i];
+    if (std::find(std::begin(kKeys), std::end(kKeys), k) == std::end(kKeys))
+      return unexpected(make_error(name, root.items[i].line, ConfigErrc::kUnknownKey, k,
+                                   "unknown key in a stereo calibration"));
+  }
+  const YamlNode* f = root.find("format");
+  if (f == nullptr || !f->is_scalar() || f->text != "safetyd-stereo")
+    return unexpected(make_error(name, f ? f->line : 0, ConfigErrc::kBadValue, "format", "must be \"safetyd-stereo\""));
+  const YamlNode* v = root.find("version");
+  if (v == nullptr || v->as_int().value_or(0) != 1)
+    return unexpected(make_error(name, v ? v->line : 0, ConfigErrc::kUnsupportedVersion, "version", "must be 1"));
+  StereoCalibration s;
+  for (int i = 0; i < 2; ++i) {
+    const char* key = i == 0 ? "camera_0" : "camera_1";
+    const YamlNode* n = root.find(key);
+    if (n == nullptr || n->kind != YamlNode::Kind::kMap)
+      return unexpected(make_error(name, n ? n->line : 0, ConfigErrc::kMissingKey, key,
+                                   "required camera mapping is missing"));
+    auto c = camera_from_yaml(*n, name, PoseRequirement::kOptional, std::string(key) + ".");
+    if (!c) return unexpected(c.error());
+    // The file has one pose, camera 0's on the robot (T_robot_camera0); a per-camera pose would be ambiguous.
+    if (c->has_pose)
+      return unexpected(make_error(name, n->line, ConfigErrc::kUnknownKey, std::string(key) + ".T_robot_camera",
+                                   "a stereo file gives camera 0's pose as T_robot_camera0 only"));
+    s.models[static_cast<std::size_t>(i)] = c->calibration.model;
+  }
+  auto R = read_yaml_matrix(root, "R", 3, 3, false, name);
+  if (!R) return unexpected(R.error());
+  auto T = read_yaml_matrix(root, "T", 3, 1, true, name);
+  if (!T) return unexpected(T.error());
+  cv::cv2eigen(*R, s.R);
+  cv::cv2eigen(*T, s.T);
+  Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+  m.topLeftCorner<3, 3>() = s.R;
+  if (!rigid(m))
+    return unexpected(make_error(name, root.find("R")->line, ConfigErrc::kBadValue, "R", "not a rotation (orthonormal, det +1)"));
+  if (!(s.T.norm() > 1e-4))
+    return unexpected(make_error(name, root.find("T")->line, ConfigErrc::kBadValue, "T", "baseline must be > 0.1 mm"));
+  if (const YamlNode* b = root.find("baseline_m")) {
+    const auto x = b->as_real();
+    if (!x) return unexpected(make_error(name, b->line, ConfigErrc::kWrongType, "baseline_m", "expected a number"));
+    if (!(std::abs(*x - s.T.norm()) <= 1e-6))
+      return unexpected(make_error(name, b->line, ConfigErrc::kCrossField, "baseline_m", "does not equal |T|"));
+  }
+  if (const YamlNode* r = root.find("rms_px")) {
+    const auto x = r->as_real();
+    if (!x || !std::isfinite(*x) || *x < 0.0)
+      return unexpected(make_error(name, r->line, ConfigErrc::kBadValue, "rms_px", "expected a finite number >= 0"));
+    s.rms_px = *x;
+  }
+  if (root.find("T_robot_camera0") != nullptr) {
+    auto M = read_yaml_matrix(root, "T_robot_camera0", 4, 4, false, name);
+    if (!M) return unexpected(M.error());
+    Eigen::Matrix4d e;
+    cv::cv2eigen(*M, e);
+    if (!rigid(e))
+      return unexpected(make_error(name, root.find("T_robot_camera0")->line, ConfigErrc::kBadValue, "T_robot_camera0",
+                                   "not a rigid transform"));
+    Eigen::Isometry3d iso;
+    iso.matrix() = e;
+    s.T_robot_camera0 = iso;
+  }
+  return s;
+}
+
+}  // namespace
+
 Expected<StereoCalibration, ConfigError> load_stereo_yaml(const std::string& path) {
-  if (!readable(path)) return unexpected(make_error(path, 0, ConfigErrc::kFileUnreadable, "", "cannot open file"));
-  return guarded(path, [&]() -> Expected<StereoCalibration, ConfigError> {
-    cv::FileStorage fs(path, cv::FileStorage::READ);
-    if (!fs.isOpened()) return unexpected(make_error(path, 0, ConfigErrc::kFileUnreadable, "", "cannot open file"));
-    const cv::FileNode root = fs.root();
-    if (const cv::FileNode f = root["format"]; f.empty() || !f.isString() || f.string() != "safetyd-stereo")
-      return unexpected(make_error(path, 0, ConfigErrc::kBadValue, "format", "must be \"safetyd-stereo\""));
-    if (const cv::FileNode v = root["version"]; v.empty() || !v.isInt() || static_cast<int>(v) != 1)
-      return unexpected(make_error(path, 0, ConfigErrc::kUnsupportedVersion, "version", "must be 1"));
-    StereoCalibration s;
-    for (int i = 0; i < 2; ++i) {
-      auto m = read_camera_node(path, root, i == 0 ? "camera_0" : "camera_1");
-      if (!m) return unexpected(m.error());
-      s.models[static_cast<std::size_t>(i)] = *m;
-    }
-    auto R = read_fs_matrix(path, root, "R", "R", 3, 3);
-    if (!R) return unexpected(R.error());
-    auto T = read_fs_matrix(path, root, "T", "T", 3, 1);
-    if (!T) return unexpected(T.error());
-    cv::cv2eigen(*R, s.R);
-    cv::cv2eigen(*T, s.T);
-    Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
-    m.topLeftCorner<3, 3>() = s.R;
-    if (!rigid(m)) return unexpected(make_error(path, 0, ConfigErrc::kBadValue, "R", "not a rotation (orthonormal, det +1)"));
-    if (!(s.T.norm() > 1e-4)) return unexpected(make_error(path, 0, ConfigErrc::kBadValue, "T", "baseline must be > 0.1 mm"));
-    if (const cv::FileNode b = root["baseline_m"]; !b.empty()) {
-      if (!b.isReal() && !b.isInt()) return unexpected(make_error(path, 0, ConfigErrc::kWrongType, "baseline_m", "expected a number"));
-      if (std::abs(static_cast<double>(b) - s.T.norm()) > 1e-6)
-        return unexpected(make_error(path, 0, ConfigErrc::kCrossField, "baseline_m", "does not equal |T|"));
-    }
-    if (const cv::FileNode r = root["rms_px"]; !r.empty()) {
-      if (!r.isReal() && !r.isInt()) return unexpected(make_error(path, 0, ConfigErrc::kWrongType, "rms_px", "expected a number"));
-      s.rms_px = static_cast<double>(r);
-    }
-    if (const cv::FileNode t = root["T_robot_camera0"]; !t.empty()) {
-      auto M = read_fs_matrix(path, root, "T_robot_camera0", "T_robot_camera0", 4, 4);
-      if (!M) return unexpected(M.error());
-      Eigen::Matrix4d e;
-      cv::cv2eigen(*M, e);
-      if (!rigid(e)) return unexpected(make_error(path, 0, ConfigErrc::kBadValue, "T_robot_camera0", "not a rigid transform"));
-      Eigen::Isometry3d iso;
-      iso.matrix() = e;
-      s.T_robot_camera0 = iso;
-    }
-    return s;
-  });
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return unexpected(make_error(path, 0, ConfigErrc::kFileUnreadable, "", "cannot open file"));
+  // At most one byte past the reader's limit: a huge file is refused without reading it all.
+  std::string text(YamlLimits{}.max_bytes + 1, '\0');
+  in.read(text.data(), static_cast<std::streamsize>(text.size()));
+  text.resize(static_cast<std::size_t>(in.gcount()));
+  if (in.bad()) return unexpected(make_error(path, 0, ConfigErrc::kFileUnreadable, "", "read error"));
+  return parse_stereo_impl(text, path);
+}
+
+Expected<StereoCalibration, ConfigError> parse_stereo_yaml(const std::string& text, const std::string& name) {
+  if (text.empty()) return unexpected(make_error(name, 0, ConfigErrc::kSyntax, "", "empty stereo calibration text"));
+  return parse_stereo_impl(text, name);
 }
 
 Expected<void, ConfigError> save_stereo_yaml(const std::string& path, const StereoCalibration& s) {
   return guarded(path, [&]() -> Expected<void, ConfigError> {
-    cv::FileStorage fs(path, cv::FileStorage::WRITE);
+    // YAML whatever the name ends with: the reader reads YAML only.
+    cv::FileStorage fs(path, cv::FileStorage::WRITE | cv::FileStorage::FORMAT_YAML);
     if (!fs.isOpened())
       return unexpected(make_error(path, 0, ConfigErrc::kFileUnreadable, "", "cannot open file for writing"));
     fs << "format" << "safetyd-stereo" << "version" << 1;

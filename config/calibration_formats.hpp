@@ -8,9 +8,9 @@
 //  * Kalibr camchain YAML: cam0, cam1, ... each with camera_model (pinhole), distortion_model (equidistant),
 //    intrinsics [fu fv pu pv], distortion_coeffs [k1 k2 k3 k4], resolution [w h], T_cn_cnm1 (4x4, maps points
 //    of camera n-1 into camera n), rostopic, cam_overlaps.
-//  * safetyd stereo YAML (OpenCV FileStorage): camera_0 and camera_1 with the keys of the camera YAML, and R, T
-//    of camera 1 relative to camera 0 as cv::stereoCalibrate defines them (X1 = R X0 + T, metres), rms_px and
-//    baseline_m.
+//  * safetyd stereo YAML (written by OpenCV FileStorage, read by the strict reader of config/strict_yaml.hpp):
+//    camera_0 and camera_1 with the keys of the camera YAML, and R, T of camera 1 relative to camera 0 as
+//    cv::stereoCalibrate defines them (X1 = R X0 + T, metres), rms_px and baseline_m.
 //  * Detected-point files (OpenCV FileStorage YAML or XML, the layout of OpenCV's fisheye test data): nodes
 //    image_0, image_1, ... each a flat sequence, x y per image point or x y z per board point.
 //
@@ -100,7 +100,10 @@ struct StereoCalibration {
 // R, T of a rig (camera 1 relative to camera 0).
 [[nodiscard]] StereoCalibration stereo_from_rig(const vision::StereoRig& rig);
 
+// Read by the strict calibration reader (config/strict_yaml.hpp), not cv::FileStorage; unknown keys are errors.
 [[nodiscard]] Expected<StereoCalibration, ConfigError> load_stereo_yaml(const std::string& path);
+// The same from text; `name` names the source in errors.
+[[nodiscard]] Expected<StereoCalibration, ConfigError> parse_stereo_yaml(const std::string& text, const std::string& name);
 [[nodiscard]] Expected<void, ConfigError> save_stereo_yaml(const std::string& path, const StereoCalibration& stereo);
 
 // --- Detected points ---------------------------------------------------------------------------------------

@@ -1,5 +1,6 @@
 #include "config/calibration_io.hpp"
 
+#include "config/calibration_yaml_nodes.hpp"
 #include "config/strict_yaml.hpp"
 
 #include <algorithm>
@@ -41,6 +42,70 @@ const char* model_error_text(vision::CameraModelError e) {
 
 bool all_finite(const cv::Mat& m) { return cv::checkRange(m, true, nullptr, -1e12, 1e12); }
 
+// The matrix reader of the strict calibration files (calibration_yaml_nodes.hpp).
+Expected<cv::Mat, ConfigError> matrix_impl(const YamlNode& parent, const char* key, int rows, int cols,
+                                           bool allow_transpose, const std::string& path) {
+  auto at_line = [&](ConfigError e, const YamlNode* n) {
+    if (n != nullptr) e.line = n->line;
+    return e;
+  };
+  const YamlNode* n = parent.find(key);
+  if (n == nullptr) return unexpected(make_error(path, ConfigErrc::kMissingKey, key, "required key is missing"));
+  if (n->kind != YamlNode::Kind::kMap || n->tag != "!!opencv-matrix") {
+    return unexpected(at_line(make_error(path, ConfigErrc::kWrongType, key, "expected an !!opencv-matrix"), n));
+  }
+  for (std::size_t i = 0; i < n->names.size(); ++i) {
+    const std::string& k = n->names[i];
+    if (k != "rows" && k != "cols" && k != "dt" && k != "data")
+      return unexpected(at_line(make_error(path, ConfigErrc::kUnknownKey, std::string(key) + "." + k,
+                                           "unknown key in an !!opencv-matrix (rows, cols, dt, data)"),
+                                &n->items[i]));
+  }
+  const YamlNode* nr = n->find("rows");
+  const YamlNode* nc = n->find("cols");
+  // -1 for missing or not an integer (plain values: GCC's -O1 maybe-uninitialized misfires on optionals here).
+  const long long r = nr != nullptr ? nr->as_int().value_or(-1) : -1;
+  const long long c = nc != nullptr ? nc->as_int().value_or(-1) : -1;
+  const bool straight = r == rows && c == cols;
+  const bool transposed = allow_transpose && r == cols && c == rows;
+  if (!straight && !transposed) {
+    return unexpected(at_line(make_error(path, ConfigErrc::kBadValue, key,
+                                         "expected a " + std::to_string(rows) + "x" + std::to_string(cols) +
+                                             " !!opencv-matrix (rows, cols)"),
+                              n));
+  }
+  const YamlNode* dt = n->find("dt");
+  if (dt == nullptr || !dt->is_scalar() || (dt->text != "d" && dt->text != "f"))
+    return unexpected(at_line(make_error(path, ConfigErrc::kBadValue, std::string(key) + ".dt",
+                                         "expected d (double) or f (float)"),
+                              dt ? dt : n));
+  const YamlNode* data = n->find("data");
+  if (data == nullptr || data->kind != YamlNode::Kind::kSeq)
+    return unexpected(at_line(make_error(path, ConfigErrc::kWrongType, std::string(key) + ".data",
+                                         "expected a [ ] list of numbers"),
+                              data ? data : n));
+  const std::size_t count = static_cast<std::size_t>(rows) * static_cast<std::size_t>(cols);
+  if (data->items.size() != count)
+    return unexpected(at_line(make_error(path, ConfigErrc::kBadValue, std::string(key) + ".data",
+                                         "expected " + std::to_string(count) + " numbers, found " +
+                                             std::to_string(data->items.size())),
+                              data));
+  cv::Mat read(straight ? rows : cols, straight ? cols : rows, CV_64F);
+  for (std::size_t i = 0; i < count; ++i) {
+    const auto x = data->items[i].as_real();
+    if (!x)
+      return unexpected(at_line(make_error(path, ConfigErrc::kWrongType, std::string(key) + ".data",
+                                           "item " + std::to_string(i + 1) + " is not a number"),
+                                &data->items[i]));
+    // dt: f stores floats: read as OpenCV does (the value rounded to float, then widened).
+    read.at<double>(static_cast<int>(i)) = dt->text == "f" ? static_cast<double>(static_cast<float>(*x)) : *x;
+  }
+  cv::Mat m = straight ? read : cv::Mat(read.t());
+  if (!all_finite(m))
+    return unexpected(at_line(make_error(path, ConfigErrc::kBadValue, key, "contains NaN or Inf"), data));
+  return m;
+}
+
 // `path` names the source in messages; `root` is the document read by the strict reader (config/strict_yaml.hpp).
 Expected<LoadedCamera, ConfigError> load_impl(const YamlNode& root, const std::string& path, PoseRequirement pose) {
   LoadedCamera out;
@@ -72,60 +137,9 @@ Expected<LoadedCamera, ConfigError> load_impl(const YamlNode& root, const std::s
   };
   auto read_mat = [&](const char* key, int rows, int cols, cv::Mat& m, bool allow_transpose)
       -> Expected<void, ConfigError> {
-    const YamlNode* n = root.find(key);
-    if (n == nullptr) return unexpected(make_error(path, ConfigErrc::kMissingKey, key, "required key is missing"));
-    if (n->kind != YamlNode::Kind::kMap || n->tag != "!!opencv-matrix") {
-      return unexpected(at_line(make_error(path, ConfigErrc::kWrongType, key, "expected an !!opencv-matrix"), n));
-    }
-    for (std::size_t i = 0; i < n->names.size(); ++i) {
-      const std::string& k = n->names[i];
-      if (k != "rows" && k != "cols" && k != "dt" && k != "data")
-        return unexpected(at_line(make_error(path, ConfigErrc::kUnknownKey, std::string(key) + "." + k,
-                                             "unknown key in an !!opencv-matrix (rows, cols, dt, data)"),
-                                  &n->items[i]));
-    }
-    const YamlNode* nr = n->find("rows");
-    const YamlNode* nc = n->find("cols");
-    // -1 for missing or not an integer (plain values: GCC's -O1 maybe-uninitialized misfires on optionals here).
-    const long long r = nr != nullptr ? nr->as_int().value_or(-1) : -1;
-    const long long c = nc != nullptr ? nc->as_int().value_or(-1) : -1;
-    const bool straight = r == rows && c == cols;
-    const bool transposed = allow_transpose && r == cols && c == rows;
-    if (!straight && !transposed) {
-      return unexpected(at_line(make_error(path, ConfigErrc::kBadValue, key,
-                                           "expected a " + std::to_string(rows) + "x" + std::to_string(cols) +
-                                               " !!opencv-matrix (rows, cols)"),
-                                n));
-    }
-    const YamlNode* dt = n->find("dt");
-    if (dt == nullptr || !dt->is_scalar() || (dt->text != "d" && dt->text != "f"))
-      return unexpected(at_line(make_error(path, ConfigErrc::kBadValue, std::string(key) + ".dt",
-                                           "expected d (double) or f (float)"),
-                                dt ? dt : n));
-    const YamlNode* data = n->find("data");
-    if (data == nullptr || data->kind != YamlNode::Kind::kSeq)
-      return unexpected(at_line(make_error(path, ConfigErrc::kWrongType, std::string(key) + ".data",
-                                           "expected a [ ] list of numbers"),
-                                data ? data : n));
-    const std::size_t count = static_cast<std::size_t>(rows) * static_cast<std::size_t>(cols);
-    if (data->items.size() != count)
-      return unexpected(at_line(make_error(path, ConfigErrc::kBadValue, std::string(key) + ".data",
-                                           "expected " + std::to_string(count) + " numbers, found " +
-                                               std::to_string(data->items.size())),
-                                data));
-    cv::Mat read(straight ? rows : cols, straight ? cols : rows, CV_64F);
-    for (std::size_t i = 0; i < count; ++i) {
-      const auto x = data->items[i].as_real();
-      if (!x)
-        return unexpected(at_line(make_error(path, ConfigErrc::kWrongType, std::string(key) + ".data",
-                                             "item " + std::to_string(i + 1) + " is not a number"),
-                                  &data->items[i]));
-      // dt: f stores floats: read as OpenCV does (the value rounded to float, then widened).
-      read.at<double>(static_cast<int>(i)) = dt->text == "f" ? static_cast<double>(static_cast<float>(*x)) : *x;
-    }
-    m = straight ? read : cv::Mat(read.t());
-    if (!all_finite(m))
-      return unexpected(at_line(make_error(path, ConfigErrc::kBadValue, key, "contains NaN or Inf"), data));
+    auto r = read_yaml_matrix(root, key, rows, cols, allow_transpose, path);
+    if (!r) return unexpected(r.error());
+    m = *r;
     return {};
   };
 
@@ -194,6 +208,29 @@ Expected<LoadedCamera, ConfigError> load_impl(const YamlNode& root, const std::s
 }
 
 }  // namespace
+
+Expected<cv::Mat, ConfigError> read_yaml_matrix(const YamlNode& parent, const char* key, int rows, int cols,
+                                                bool allow_transpose, const std::string& path,
+                                                const std::string& prefix) {
+  auto r = matrix_impl(parent, key, rows, cols, allow_transpose, path);
+  if (!r && !prefix.empty()) {
+    ConfigError e = r.error();
+    e.key = prefix + e.key;
+    return unexpected(std::move(e));
+  }
+  return r;
+}
+
+Expected<LoadedCamera, ConfigError> camera_from_yaml(const YamlNode& node, const std::string& path,
+                                                     PoseRequirement pose, const std::string& prefix) {
+  auto r = load_impl(node, path, pose);
+  if (!r && !prefix.empty()) {
+    ConfigError e = r.error();
+    e.key = prefix + e.key;
+    return unexpected(std::move(e));
+  }
+  return r;
+}
 
 bool is_rigid_transform(const Eigen::Matrix4d& m, double tolerance) {
   if (!m.allFinite()) return false;

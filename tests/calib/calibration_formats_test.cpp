@@ -4,10 +4,12 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <numbers>
 
 #include <opencv2/core.hpp>
@@ -320,6 +322,76 @@ TEST(StereoYaml, RejectsInconsistentFiles) {
   EXPECT_EQ(e.error().code, ConfigErrc::kCrossField);
   EXPECT_EQ(e.error().key, "baseline_m");
   EXPECT_FALSE(load_stereo_yaml("/nonexistent/stereo.yaml"));
+}
+
+std::string read_all(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(f), {}};
+}
+
+int line_of(const std::string& text, const std::string& needle) {
+  const auto at = text.find(needle);
+  if (at == std::string::npos) return -1;
+  return 1 + static_cast<int>(std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(at), '\n'));
+}
+
+// The stereo file is read by the strict reader (not cv::FileStorage): what OpenCV wrote reads back from text as from
+// the file, and errors name the key and the line, as for a camera file.
+TEST(StereoYaml, StrictReaderNamesKeyAndLine) {
+  const std::string path = temp_path("stereo_strict.yaml");
+  ASSERT_TRUE(save_stereo_yaml(path, stereo_from_rig(sample_rig())));
+  const std::string text = read_all(path);
+  const auto from_text = parse_stereo_yaml(text, "stereo.yaml");
+  ASSERT_TRUE(from_text) << from_text.error().to_string();
+  const auto from_file = load_stereo_yaml(path);
+  ASSERT_TRUE(from_file);
+  EXPECT_EQ((from_text->R - from_file->R).norm(), 0.0);
+  EXPECT_EQ((from_text->T - from_file->T).norm(), 0.0);
+
+  // An unknown key is an error at its line.
+  const std::string extra = text + "reprojection_error: 0.3\n";
+  const auto unknown = parse_stereo_yaml(extra, "stereo.yaml");
+  ASSERT_FALSE(unknown);
+  EXPECT_EQ(unknown.error().code, ConfigErrc::kUnknownKey);
+  EXPECT_EQ(unknown.error().key, "reprojection_error");
+  EXPECT_EQ(unknown.error().line, line_of(extra, "reprojection_error"));
+
+  // A bad number inside camera 1's matrix names camera_1's key and the line of its data.
+  std::string bad = text;
+  const auto cam1 = bad.find("camera_1:");
+  ASSERT_NE(cam1, std::string::npos);
+  const auto data = bad.find("data: [", bad.find("camera_matrix:", cam1));
+  ASSERT_NE(data, std::string::npos);
+  bad.insert(data + 7, "x");
+  const auto e = parse_stereo_yaml(bad, "stereo.yaml");
+  ASSERT_FALSE(e);
+  EXPECT_EQ(e.error().code, ConfigErrc::kWrongType) << e.error().to_string();
+  EXPECT_EQ(e.error().key, "camera_1.camera_matrix.data");
+  EXPECT_EQ(e.error().line, line_of(bad, "data: [x"));
+  EXPECT_EQ(e.error().file, "stereo.yaml");
+
+  // Missing camera, wrong format tag, XML: refused with the key (XML is never handed to OpenCV's parser).
+  std::string no_cam1 = text.substr(0, cam1);
+  const auto m = parse_stereo_yaml(no_cam1, "stereo.yaml");
+  ASSERT_FALSE(m);
+  EXPECT_EQ(m.error().key, "camera_1");
+  std::string fmt = text;
+  fmt.replace(fmt.find("safetyd-stereo"), 14, "opencv-stereo");
+  const auto f = parse_stereo_yaml(fmt, "stereo.yaml");
+  ASSERT_FALSE(f);
+  EXPECT_EQ(f.error().key, "format");
+  const auto xml = parse_stereo_yaml("<?xml version=\"1.0\"?>\n<opencv_storage>\n</opencv_storage>\n", "s.xml");
+  ASSERT_FALSE(xml);
+  EXPECT_EQ(xml.error().code, ConfigErrc::kSyntax);
+  EXPECT_FALSE(parse_stereo_yaml("", "empty.yaml"));
+}
+
+// The writer writes YAML whatever the name ends with, so what it writes can always be read back.
+TEST(StereoYaml, AnXmlFileNameStillGetsYaml) {
+  const std::string path = temp_path("stereo_named.xml");
+  ASSERT_TRUE(save_stereo_yaml(path, stereo_from_rig(sample_rig())));
+  const auto back = load_stereo_yaml(path);
+  ASSERT_TRUE(back) << back.error().to_string();
 }
 
 // --- Points ------------------------------------------------------------------------------------------------

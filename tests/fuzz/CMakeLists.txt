@@ -65,7 +65,8 @@ safetyd_add_fuzz(fuzz_can_stream SOURCES fuzz_can_stream.cpp LIBS safetyd_driver
 
 # Text loaders: one harness source, one executable per loader (FUZZ_LOADER).
 set(_loaders daemon_config:1:safetyd_config scenario:2:safetyd_config ros_camera_info:3:safetyd_config
-             kalibr_camchain:4:safetyd_config camera_yaml:5:safetyd_config control_request:6:safetyd_daemon)
+             kalibr_camchain:4:safetyd_config camera_yaml:5:safetyd_config control_request:6:safetyd_daemon
+             stereo_yaml:7:safetyd_config)
 foreach(_l ${_loaders})
   string(REPLACE ":" ";" _parts ${_l})
   list(GET _parts 0 _n)

@@ -2,6 +2,7 @@
 // Property for every input: the loader returns either a value or an error that names the input and says what is
 // wrong (non-empty message); no crash, leak, hang or undefined behaviour. On success, the value must be one the
 // rest of the daemon can use (a camera model that validates, a config whose derived values can be computed).
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <string>
@@ -12,7 +13,7 @@
 #include "config/daemon_config.hpp"
 #elif FUZZ_LOADER == 2
 #include "config/scenario_loader.hpp"
-#elif FUZZ_LOADER == 3 || FUZZ_LOADER == 4
+#elif FUZZ_LOADER == 3 || FUZZ_LOADER == 4 || FUZZ_LOADER == 7
 #include "config/calibration_formats.hpp"
 #elif FUZZ_LOADER == 5
 #include "config/calibration_io.hpp"
@@ -83,6 +84,16 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   } else {
     FUZZ_CHECK(r.error().reason != nullptr);
     FUZZ_CHECK(!d::format_error(r.error()).empty());
+  }
+#elif FUZZ_LOADER == 7
+  // The stereo calibration (safety-calib mutual's input): on success both models validate and R, T are a pose.
+  const auto r = cfg::parse_stereo_yaml(text, name);
+  if (r) {
+    for (const auto& m : r->models) FUZZ_CHECK(!m.validate().has_value());
+    FUZZ_CHECK(r->R.allFinite() && std::abs(r->R.determinant() - 1.0) < 1e-5);
+    FUZZ_CHECK(r->T.allFinite() && r->T.norm() > 1e-4);
+  } else {
+    check_error(r.error(), name);
   }
 #else
 #error "FUZZ_LOADER must select a loader"
