@@ -320,6 +320,17 @@ void read_zones(Section& s, ZonesConfig& z, const RobotConfig& robot, const Daem
     s.fail("auto_restart_clear_ms", "automatic restart needs the field clear for at least min_stop_time_ms (" +
                                         fmt_ms(z.min_stop_time) + "), got " + fmt_ms(z.auto_restart_clear_time));
   }
+  // A start without an operator's reset must rest on a workspace verified empty. Without a commissioning
+  // reference the model starts from the first frame: a person who stands still from power-on is learnt as
+  // background and the field reads clear (seen in the HIL: RUN with a person 1.5-1.9 m from the arm, docs/hil.md).
+  // So live cameras with automatic restart need the reference; "manual" leaves the start to an operator who sees
+  // the workspace (ISO 13849-1 5.2.2, ISO 13855 restart). Simulated and replayed sources are test inputs.
+  if (z.restart == RestartMode::kAutomatic && sofar.cameras.source == CameraSourceKind::kV4l2 &&
+      sofar.perception.reference_file.empty()) {
+    s.fail("restart", "automatic restart with live cameras needs a commissioning reference "
+                      "(perception.reference_file, recorded by safety-eval reference): without one a person standing "
+                      "still from power-on is learnt as background; use restart = \"manual\" or commission a reference");
+  }
   if (z.height_min_m >= z.height_max_m) {
     s.fail("height_max_m", "height_max_m must be above height_min_m");
   }

@@ -159,6 +159,31 @@ INSTANTIATE_TEST_SUITE_P(
         Case{"missing_section", first_lines(29), "test.toml:", "outputs", "required table is missing"}),
     [](const ::testing::TestParamInfo<Case>& i) { return std::string(i.param.name); });
 
+// Automatic restart with live cameras needs the commissioning reference: without it a person standing still from
+// power-on is learnt as background (the HIL's scenario_present_at_start_noref row: RUN with the person there).
+TEST(DaemonConfig, AutomaticRestartWithLiveCamerasNeedsAReference) {
+  auto edit = [](std::string t, const std::string& from, const std::string& to) {
+    const auto at = t.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    return at == std::string::npos ? t : t.replace(at, from.size(), to);
+  };
+  std::string live = edit(kBase, "source = \"replay\"", "source = \"v4l2\"");
+  live = edit(live, "folder = \"a\"", "device = \"/dev/video0\"");
+  live = edit(live, "folder = \"b\"", "device = \"/dev/video1\"");
+  ASSERT_TRUE(parse(live)) << "manual restart (the default) needs no reference";
+  const std::string automatic = edit(live, "[zones]\n", "[zones]\nrestart = \"automatic\"\n");
+  const auto r = parse(automatic);
+  ASSERT_FALSE(r);
+  ASSERT_EQ(r.error().errors.size(), 1u) << r.error().to_string();
+  EXPECT_EQ(r.error().errors[0].key, "zones.restart");
+  EXPECT_EQ(r.error().errors[0].line, 25);
+  EXPECT_NE(r.error().errors[0].message.find("commissioning reference"), std::string::npos);
+  const auto with_ref = parse(edit(automatic, "[timing]\n", "[perception]\nreference_file = \"ref.bin\"\n[timing]\n"));
+  EXPECT_TRUE(with_ref) << with_ref.error().to_string();
+  // A replayed or simulated source is a test input, not a workspace.
+  EXPECT_TRUE(parse(edit(kBase, "[zones]\n", "[zones]\nrestart = \"automatic\"\n")));
+}
+
 TEST(DaemonConfig, EveryErrorIsReported) {
   std::string text = replace_line(4, "fps = 500.0");
   text = text.replace(text.find("sct_ms = 50.0"), 13, "sct_ms = 1e9");
