@@ -92,7 +92,7 @@ inline void update_value(float x, float& mu, float& var, std::uint8_t& m8, std::
 // Scalar pass over pixels [x0, x1) of one row.
 void row_scalar(int x0, int x1, const std::uint8_t* img, std::uint8_t* prev, std::uint8_t* m8, std::uint8_t* t8,
                 std::uint8_t* d8, const std::uint8_t* valid, const std::uint8_t* noupd, std::uint8_t* out,
-                std::uint8_t* flicker, std::uint8_t* state, std::uint8_t* age, float* mu, float* var,
+                std::uint8_t* flicker, const std::uint8_t* fl_floor, std::uint8_t* state, std::uint8_t* age, float* mu, float* var,
                 const PassConstants& c, RowResult& r) noexcept {
   for (int x = x0; x < x1; ++x) {
     const auto xi = static_cast<std::size_t>(x);
@@ -116,7 +116,7 @@ void row_scalar(int x0, int x1, const std::uint8_t* img, std::uint8_t* prev, std
     const bool changed = model_ok ? (model_fg || diff_fg) : diff_fg;
     const bool learnable = noupd == nullptr || noupd[xi] == 0;
     int fl = flicker[xi] - (c.decay_flicker ? 1 : 0);
-    fl = std::clamp(fl, 0, int{c.flicker_cap});
+    fl = std::max(std::clamp(fl, 0, int{c.flicker_cap}), int{fl_floor[xi]});
     flicker[xi] = static_cast<std::uint8_t>(fl);
     // Soft protection (the caller's foreground) yields where the pixel keeps toggling: a blinking screen.
     const bool may_learn = learnable || (noupd[xi] < kHardProtect && fl >= c.flicker_dynamic);
@@ -203,7 +203,7 @@ inline void update_16(const cv::v_uint8x16& x8, const cv::v_uint8x16& g8, const 
 // The fused pass over one row: classification, frame difference, counting, update, copy to prev.
 void process_row(int width, const std::uint8_t* img, std::uint8_t* prev, std::uint8_t* m8, std::uint8_t* t8,
                  std::uint8_t* d8, const std::uint8_t* valid, const std::uint8_t* noupd, std::uint8_t* out,
-                 std::uint8_t* flicker, std::uint8_t* state, std::uint8_t* age, float* mu, float* var,
+                 std::uint8_t* flicker, const std::uint8_t* fl_floor, std::uint8_t* state, std::uint8_t* age, float* mu, float* var,
                  const PassConstants& c, RowResult& r) noexcept {
   int x = 0;
 #if CV_SIMD128
@@ -239,7 +239,7 @@ void process_row(int width, const std::uint8_t* img, std::uint8_t* prev, std::ui
     const v_uint8x16 fg = (model_ok & model_fg) | (~model_ok & diff_fg);
     const v_uint8x16 changed = (model_ok & model_fg) | diff_fg;
     // Flicker counter decay (u8 subtraction saturates at 0); the caller adds the toggles of its final mask.
-    const v_uint8x16 fl = v_min(v_load(flicker + px) - decay, cap);
+    const v_uint8x16 fl = v_max(v_min(v_load(flicker + px) - decay, cap), v_load(fl_floor + px));
     v_store(flicker + px, fl);
     v_store(out + px, fg);
     v_uint8x16 g = vmask, learn = vmask;
@@ -280,7 +280,7 @@ void process_row(int width, const std::uint8_t* img, std::uint8_t* prev, std::ui
     }
   }
 #endif
-  row_scalar(x, width, img, prev, m8, t8, d8, valid, noupd, out, flicker, state, age, mu, var, c, r);
+  row_scalar(x, width, img, prev, m8, t8, d8, valid, noupd, out, flicker, fl_floor, state, age, mu, var, c, r);
 }
 
 }  // namespace
@@ -302,6 +302,7 @@ Expected<BackgroundModel, BackgroundError> BackgroundModel::create(const Backgro
   m.thrd8_ = cv::Mat(h, w, CV_8UC3, cv::Scalar::all(0));
   for (int i = 0; i < params.frame_diff_lag; ++i) m.ring_.emplace_back(h, w, CV_8UC3, cv::Scalar::all(0));
   m.flicker_ = cv::Mat1b(h, w, static_cast<std::uint8_t>(0));
+  m.flicker_floor_ = cv::Mat1b(h, w, static_cast<std::uint8_t>(0));
   m.state_ = cv::Mat1b(h, w, kNormal);
   m.age_ = cv::Mat1b(h, w, static_cast<std::uint8_t>(0));
   const auto groups = static_cast<std::size_t>(params.update_row_stride);
@@ -478,6 +479,8 @@ bool BackgroundModel::start_from_reference(const cv::Mat& bgr, MonoTime t, const
   const float vlo = static_cast<float>(p_.sigma_floor * p_.sigma_floor);
   const float vhi = static_cast<float>(p_.sigma_max * p_.sigma_max);
   const float v0 = static_cast<float>(p_.sigma_init * p_.sigma_init);
+  const auto sig_max = static_cast<float>(p_.sigma_max);
+  const auto dyn = static_cast<std::uint8_t>(p_.flicker_dynamic);
   for (int y = 0; y < h; ++y) {
     const std::uint8_t* src = bgr.ptr<std::uint8_t>(y);
     for (cv::Mat& f : ring_) std::memcpy(f.ptr<std::uint8_t>(y), src, static_cast<std::size_t>(w) * 3);
@@ -485,13 +488,17 @@ bool BackgroundModel::start_from_reference(const cv::Mat& bgr, MonoTime t, const
     const float* sig = ref_sigma_.ptr<float>(y);
     const std::uint8_t* kn = ref_known_.ptr<std::uint8_t>(y);
     std::uint8_t* st = state_.ptr<std::uint8_t>(y);
+    std::uint8_t* ff = flicker_floor_.ptr<std::uint8_t>(y);
     const std::size_t base = static_cast<std::size_t>(y) * static_cast<std::size_t>(w) * 3;
     for (int x = 0; x < w; ++x) {
       st[x] = kn[x] != 0 ? kReady : kUnseen;
+      ff[x] = 0;
       for (std::size_t ch = 0; ch < 3; ++ch) {
         const std::size_t j = base + 3 * static_cast<std::size_t>(x) + ch;
         const std::size_t q = 3 * static_cast<std::size_t>(x) + ch;
         if (kn[x] != 0) {
+          // Beyond the model's sigma_max the empty workspace was not one Gaussian: dynamic background.
+          if (sig[q] * g[ch] > sig_max) ff[x] = dyn;
           mu_[j] = std::min(255.f, ref[q] * g[ch]);
           var_[j] = std::clamp(sig[q] * sig[q] * g[ch] * g[ch], vlo, vhi);
         } else {
@@ -630,7 +637,7 @@ Expected<BackgroundStep, BackgroundError> BackgroundModel::process(const cv::Mat
     process_row(w, bgr.ptr<std::uint8_t>(y), prev.ptr<std::uint8_t>(y), mean8_.ptr<std::uint8_t>(y),
                 thr8_.ptr<std::uint8_t>(y), thrd8_.ptr<std::uint8_t>(y), valid_.ptr<std::uint8_t>(y),
                 no_update.empty() ? nullptr : no_update.ptr<std::uint8_t>(y), raw_foreground.ptr<std::uint8_t>(y),
-                flicker_.ptr<std::uint8_t>(y), state_.ptr<std::uint8_t>(y), age_.ptr<std::uint8_t>(y),
+                flicker_.ptr<std::uint8_t>(y), flicker_floor_.ptr<std::uint8_t>(y), state_.ptr<std::uint8_t>(y), age_.ptr<std::uint8_t>(y),
                 mu_.data() + base, var_.data() + base,
                 rc, rr);
     step.changed_pixels += rr.changed;
@@ -662,6 +669,7 @@ Expected<BackgroundStep, BackgroundError> BackgroundModel::process(const cv::Mat
     // dropped the same way (and the frame, having nothing valid to compare with, is a first frame).
     raw_foreground.setTo(0);
     if (step.from_reference) {
+      flicker_floor_.setTo(0);  // the reference is not of this scene: nothing learnt from it
       initialise(bgr, t, hidden, {});
       step.from_reference = false;
       step.first_frame = true;

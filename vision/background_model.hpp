@@ -149,6 +149,11 @@ class BackgroundModel {
   [[nodiscard]] const cv::Mat& mean_image() const noexcept { return mean8_; }
   [[nodiscard]] const cv::Mat& threshold_image() const noexcept { return thr8_; }
   [[nodiscard]] const cv::Mat1b& flicker_image() const noexcept { return flicker_; }
+  // Floor of the flicker counters: flicker_dynamic where the commissioning reference saw the empty workspace
+  // change beyond what one Gaussian of sigma <= sigma_max holds (a screen that blinked while it was recorded),
+  // 0 elsewhere. Such a pixel's background is multi-modal by declaration (nobody was there), so it stays
+  // dynamic for good instead of having to be re-learnt from toggles after every blink period.
+  [[nodiscard]] const cv::Mat1b& flicker_floor_image() const noexcept { return flicker_floor_; }
   // Per-pixel state: 0 unseen (hidden at initialisation), 1 follows the phase, 2 valid statistics now.
   [[nodiscard]] const cv::Mat1b& state_image() const noexcept { return state_; }
   // Adds flicker_step to the counter of every pixel inside `box` whose state differs between the two masks
@@ -177,6 +182,7 @@ class BackgroundModel {
   cv::Mat thrd8_;   // CV_8UC3 floor(frame_diff_scale k sigma)
   std::vector<cv::Mat> ring_;  // CV_8UC3 last frame_diff_lag frames
   cv::Mat1b flicker_;          // per-pixel flicker counters
+  cv::Mat1b flicker_floor_;    // per-pixel lower bound of flicker_ (from the reference)
   cv::Mat1b state_;            // per-pixel model state (unseen / normal / ready)
   cv::Mat1b age_;              // per-pixel learning updates since (re)initialisation (saturating)
   bool have_reference_ = false;

@@ -71,6 +71,11 @@ struct Blob {
   bool oversized = false;
   bool suppressed = false;       // dropped after extraction (e.g. a ghost): not rendered, not tracked
   float dynamic_share = 0.f;     // share of its pixels that keep toggling (blinking screen), set by the caller
+  // Image structure of its pixels against the background model's (set by the caller): correlation of the
+  // gradients, and whether the blob is the background seen under another gain (a screen that switched, a
+  // local light or shadow) rather than an object in front of it.
+  float structure_ncc = 0.f;
+  bool relit = false;
 };
 
 class BlobExtractor {
@@ -107,6 +112,9 @@ class BlobExtractor {
   }
   void set_dynamic_share(std::size_t i, float share) noexcept {
     if (i < blobs_.size()) blobs_[i].dynamic_share = share;
+  }
+  void set_structure(std::size_t i, float ncc, bool relit) noexcept {
+    if (i < blobs_.size()) blobs_[i].structure_ncc = ncc, blobs_[i].relit = relit;
   }
   // Full rectangle of blob i including robot pixels.
   [[nodiscard]] cv::Rect full_box(std::size_t i) const noexcept { return full_boxes_[i]; }

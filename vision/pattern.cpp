@@ -192,6 +192,49 @@ float PatternExtractor::match_nearby(const cv::Mat& bgr, const Pattern& ref, int
   return best_ncc < -0.999f ? 0.f : best_ncc;
 }
 
+namespace {
+bool any_fg(const Pattern& p) noexcept;
+// Bilinear grey level (mean of the channels) of a CV_8UC3 image at (u, v), inside the image.
+float grey_bilinear(const cv::Mat& img, float u, float v) noexcept {
+  const int w = img.cols, h = img.rows;
+  const int x0 = std::min(static_cast<int>(u), std::max(w - 2, 0));
+  const int y0 = std::min(static_cast<int>(v), std::max(h - 2, 0));
+  const float fx = u - static_cast<float>(x0), fy = v - static_cast<float>(y0);
+  const std::uint8_t* r0 = img.ptr<std::uint8_t>(y0) + 3 * x0;
+  const std::uint8_t* r1 = img.ptr<std::uint8_t>(std::min(y0 + 1, h - 1)) + 3 * x0;
+  const int s00 = r0[0] + r0[1] + r0[2], s01 = r0[3] + r0[4] + r0[5];
+  const int s10 = r1[0] + r1[1] + r1[2], s11 = r1[3] + r1[4] + r1[5];
+  const float top = static_cast<float>(s00) + fx * static_cast<float>(s01 - s00);
+  const float bot = static_cast<float>(s10) + fx * static_cast<float>(s11 - s10);
+  return (top + fy * (bot - top)) / 3.f;
+}
+}  // namespace
+
+float PatternExtractor::background_share(const cv::Mat& bgr, const cv::Mat& mean, const cv::Mat& threshold,
+                                         const Pattern& ref, const PatternView& view) const noexcept {
+  if (mean.size() != bgr.size() || threshold.size() != bgr.size() || mean.type() != CV_8UC3 ||
+      threshold.type() != CV_8UC3)
+    return 0.f;
+  const bool any = any_fg(ref);
+  const float da = (view.a1 - view.a0) / static_cast<float>(kPatternWidth);
+  const float db = (view.b1 - view.b0) / static_cast<float>(kPatternHeight);
+  int n = 0, within = 0;
+  for (int j = 0; j < kPatternHeight; ++j) {
+    const float b = view.b0 + (static_cast<float>(j) + 0.5f) * db;
+    for (int i = 0; i < kPatternWidth; ++i) {
+      const auto k = static_cast<std::size_t>(j * kPatternWidth + i);
+      if (ref.mask[k] == 2 || (any && ref.mask[k] != 1)) continue;
+      const float a = view.a0 + (static_cast<float>(i) + 0.5f) * da;
+      float u = 0.f, v = 0.f;
+      const int g = sample_ray(bgr, view.z + a * view.x + b * view.y, &u, &v);
+      if (g < 0) continue;
+      ++n;
+      within += std::abs(static_cast<float>(g) - grey_bilinear(mean, u, v)) <= grey_bilinear(threshold, u, v) ? 1 : 0;
+    }
+  }
+  return n > 0 ? static_cast<float>(within) / static_cast<float>(n) : 0.f;
+}
+
 void PatternExtractor::set_features(const PatternView& view, const std::array<float, 3>& mean_bgr, float area,
                                     PatternFeatures& f) noexcept {
   f.azimuth = std::atan2(view.z.y(), view.z.x());

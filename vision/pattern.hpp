@@ -90,6 +90,13 @@ class PatternExtractor {
   [[nodiscard]] float match_nearby(const cv::Mat& bgr, const Pattern& reference, int max_shift,
                                    PatternView& best) const noexcept;
 
+  // Share of the foreground samples of `reference`, taken at `view`, where the frame lies within the
+  // background model: |grey(bgr) - grey(mean)| <= grey(threshold) (mean: the model's CV_8UC3 mean, threshold: its
+  // CV_8UC3 k sigma). 1 means the place shows the background, whatever the pattern's correlation says; 0 when
+  // nothing could be sampled.
+  [[nodiscard]] float background_share(const cv::Mat& bgr, const cv::Mat& mean, const cv::Mat& threshold,
+                                       const Pattern& reference, const PatternView& view) const noexcept;
+
   [[nodiscard]] const Kb4CameraF& camera() const noexcept { return camf_; }
 
   static constexpr int kMaxShift = 4;

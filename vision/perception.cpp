@@ -25,7 +25,8 @@ const char* to_string(PerceptionError e) noexcept {
 bool PerceptionParams::valid() const noexcept {
   return background.valid() && blobs.valid() && pattern.valid() && tracker.valid() &&
          std::isfinite(appearance_settle_s) && appearance_settle_s >= 0.0 && std::isfinite(ghost_edge_ratio) &&
-         ghost_edge_ratio >= 0.0;
+         ghost_edge_ratio >= 0.0 && std::isfinite(relit_min_ncc) && relit_min_ncc >= 0.0 && relit_min_ncc <= 1.0 &&
+         std::isfinite(relit_min_gradient) && relit_min_gradient > 0.0;
 }
 
 Expected<PerceptionPipeline, PerceptionError> PerceptionPipeline::create(const Kb4CameraD& camera,
@@ -112,6 +113,46 @@ bool PerceptionPipeline::is_ghost(std::size_t i, const cv::Mat& bgr) const noexc
   }
   if (outline < 8) return false;
   return edge_model > p_.ghost_edge_ratio * edge_image && edge_model > 12.0 * outline;
+}
+
+// Is blob i the background under another gain? Over its pixels with valid model statistics, correlate the
+// central-difference gradients of the frame with those of the model mean (a gain g scales them by g; an offset
+// drops out). No mean is removed: a uniform patch has no gradient and so no evidence.
+float PerceptionPipeline::structure_ncc(std::size_t i, const cv::Mat& bgr, bool& relit) const noexcept {
+  relit = false;
+  const Blob& b = blobs_.blobs()[i];
+  if (b.robot_area > 0) return 0.f;  // fail closed at the arm
+  const cv::Rect box = blobs_.full_box(i);
+  const cv::Mat& model = bg_.mean_image();
+  const cv::Mat1b& state = bg_.state_image();
+  const bool detecting = bg_.phase() == BackgroundPhase::kDetecting;
+  const int w = bgr.cols, h = bgr.rows;
+  double sff = 0, smm = 0, sfm = 0;
+  int n = 0, total = 0;
+  for (int y = std::max(box.y, 1); y < std::min(box.y + box.height, h - 1); ++y) {
+    const std::uint8_t* m = scratch_.ptr<std::uint8_t>(y);
+    const std::uint8_t* st = state.ptr<std::uint8_t>(y);
+    for (int x = std::max(box.x, 1); x < std::min(box.x + box.width, w - 1); ++x) {
+      if (m[x] == 0) continue;
+      ++total;
+      // Only where the model has statistics of its own (not still forming, not unseen).
+      if (!(st[x] == 2 || (st[x] == 1 && detecting))) continue;
+      const double fx = grey_at(bgr, y, x + 1) - grey_at(bgr, y, x - 1);
+      const double fy = grey_at(bgr, y + 1, x) - grey_at(bgr, y - 1, x);
+      const double mx = grey_at(model, y, x + 1) - grey_at(model, y, x - 1);
+      const double my = grey_at(model, y + 1, x) - grey_at(model, y - 1, x);
+      sff += fx * fx + fy * fy;
+      smm += mx * mx + my * my;
+      sfm += fx * mx + fy * my;
+      ++n;
+    }
+  }
+  // Most of the blob must be judged; grey_at sums three channels (3x the grey level).
+  if (n < 16 || 5 * n < 4 * total || !(sff > 0.0) || !(smm > 0.0)) return 0.f;
+  const auto ncc = static_cast<float>(sfm / std::sqrt(sff * smm));
+  const double g2 = 9.0 * p_.relit_min_gradient * p_.relit_min_gradient * n;
+  relit = p_.relit_min_ncc > 0.0 && static_cast<double>(ncc) >= p_.relit_min_ncc && sff >= g2 && smm >= g2;
+  return ncc;
 }
 
 void PerceptionPipeline::build_no_update(const cv::Mat1b& robot_mask) noexcept {
@@ -212,19 +253,22 @@ Expected<PerceptionStep, PerceptionError> PerceptionPipeline::process(const cv::
   }
   const auto& blobs = blobs_.blobs();
 
-  // Ghosts (phase 2 only: in phase 1 the model is still forming).
-  if (p_.ghost_edge_ratio > 0.0 && bs->phase == BackgroundPhase::kDetecting) {
-    for (std::size_t i = 0; i < blobs.size(); ++i) {
-      if (blobs[i].cls != BlobClass::kPerson) continue;
-      const cv::Rect fb = blobs_.full_box(i);
-      blobs_.render_blob(i, scratch_);
-      if (is_ghost(i, bgr)) {
-        bg_.relearn(bgr, scratch_, fb);
-        blobs_.suppress(i);
-        ++step.ghosts_relearnt;
-      }
-      scratch_(fb).setTo(0);
+  // Ghosts (phase 2 only: in phase 1 the model is still forming), then the relit test on the blobs left.
+  const bool ghosts = p_.ghost_edge_ratio > 0.0 && bs->phase == BackgroundPhase::kDetecting;
+  for (std::size_t i = 0; i < blobs.size(); ++i) {
+    if (blobs[i].cls != BlobClass::kPerson || (!ghosts && p_.relit_min_ncc <= 0.0)) continue;
+    const cv::Rect fb = blobs_.full_box(i);
+    blobs_.render_blob(i, scratch_);
+    if (ghosts && is_ghost(i, bgr)) {
+      bg_.relearn(bgr, scratch_, fb);
+      blobs_.suppress(i);
+      ++step.ghosts_relearnt;
+    } else if (p_.relit_min_ncc > 0.0) {
+      bool relit = false;
+      const float ncc = structure_ncc(i, bgr, relit);
+      blobs_.set_structure(i, ncc, relit);
     }
+    scratch_(fb).setTo(0);
   }
 
   // Flickering share of each person blob (blinking screens are tracked, but as artefacts).
@@ -285,7 +329,8 @@ Expected<PerceptionStep, PerceptionError> PerceptionPipeline::process(const cv::
     if (b.cls == BlobClass::kRobot) ++step.robot_blobs;
 
   if (step.detection_valid) {
-    const auto ts = tracker_.update(blobs, blob_patterns_, bgr, patterns_, t, appearance_unreliable);
+    const auto ts = tracker_.update(blobs, blob_patterns_, bgr, patterns_, t, appearance_unreliable,
+                                    bg_.mean_image(), bg_.threshold_image());
     if (!ts) return unexpected(PerceptionError::kTimeNotIncreasing);
     step.track_overflow = ts->overflow;
   }

@@ -49,6 +49,16 @@ struct PerceptionParams {
   // what an object that left behind (a "ghost"); it is re-learnt instead of tracked. The model's edge energy
   // along the outline must exceed the image's by this factor. 0 disables the test.
   double ghost_edge_ratio = 2.0;
+  // Relit test (pixels with valid statistics only): a new blob whose image gradients are those of the background
+  // model scaled by one gain (normalised correlation of the gradient fields >= relit_min_ncc, both textured) is
+  // the background under another light -- a screen that switched, a lamp's spot, a shadow -- not an object in
+  // front of it: an opaque object brings its own texture and outline, which the model does not have. Its track
+  // is an artefact unless it travels (tracker). Blobs touching the robot mask are never relit (fail closed at
+  // the arm). 0 disables the test.
+  double relit_min_ncc = 0.8;
+  // ... both the frame's and the model's RMS gradient over the blob must reach this (grey levels; sensor noise
+  // of 2 levels per channel gives about 2.3), else the correlation is noise and the blob stays an object.
+  double relit_min_gradient = 6.0;
 
   [[nodiscard]] bool valid() const noexcept;
 };
@@ -105,6 +115,8 @@ class PerceptionPipeline {
         patterns_(std::move(patterns)),
         tracker_(std::move(tracker)) {}
   [[nodiscard]] bool is_ghost(std::size_t blob, const cv::Mat& bgr) const noexcept;
+  // Gradient correlation of blob i (rendered into scratch_) with the model; relit per PerceptionParams.
+  [[nodiscard]] float structure_ncc(std::size_t blob, const cv::Mat& bgr, bool& relit) const noexcept;
   void build_no_update(const cv::Mat1b& robot_mask) noexcept;
   void split_robot(const cv::Mat1b& robot_mask, const cv::Rect& box) noexcept;
 

@@ -33,7 +33,8 @@ bool TrackerParams::valid() const noexcept {
          pos(ncc_scale) && min_likelihood >= 0.0 && min_likelihood < 1.0 && velocity_gain > 0.0 &&
          velocity_gain <= 1.0 && pos(velocity_decay_s) && group_area_ratio >= 1.0 && merge_cover > 0.0 &&
          artefact_dynamic_share > 0.0 && artefact_dynamic_share <= 1.0 && artefact_max_travel >= 0.0 &&
-         merge_cover <= 1.0 && artefact_inherit_cover > 0.0 && artefact_inherit_cover <= 1.0;
+         merge_cover <= 1.0 && artefact_inherit_cover > 0.0 && artefact_inherit_cover <= 1.0 &&
+         absent_share > 0.0 && absent_share <= 1.0;
 }
 
 Expected<Tracker, TrackerError> Tracker::create(const TrackerParams& params) {
@@ -50,6 +51,16 @@ inline double seconds(Duration d) noexcept { return static_cast<double>(d.count(
 inline cv::Rect shifted(const cv::Rect& r, const cv::Point2f& by) {
   return {r.x + static_cast<int>(std::lround(by.x)), r.y + static_cast<int>(std::lround(by.y)), r.width, r.height};
 }
+
+}  // namespace
+
+// Travelled: moved more than artefact_max_travel of the largest extent it ever had. A blinking object's blobs
+// shrink and wander inside its outline while the model learns it; a person who walks leaves their footprint.
+bool Tracker::travelled(const Track& tr) const noexcept {
+  return static_cast<double>(tr.travel_px) >= p_.artefact_max_travel * static_cast<double>(tr.extent_px);
+}
+
+namespace {
 
 inline float diag(const cv::Rect& r) {
   return std::sqrt(static_cast<float>(r.width * r.width + r.height * r.height));
@@ -90,7 +101,8 @@ double Tracker::likelihood(const Track& tr, const cv::Point2f& pred, const Blob&
 
 Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& blobs, const BlobPatterns& patterns,
                                                     const cv::Mat& bgr, const PatternExtractor& extractor,
-                                                    MonoTime t, bool appearance_unreliable) {
+                                                    MonoTime t, bool appearance_unreliable,
+                                                    const cv::Mat& model_mean, const cv::Mat& model_threshold) {
   if (patterns.size() != blobs.size()) return unexpected(TrackerError::kBadInput);
   if (started_ && !(t > last_t_)) return unexpected(TrackerError::kTimeNotIncreasing);
   const double dt = started_ ? seconds(t - last_t_) : 0.0;
@@ -167,8 +179,7 @@ Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& 
   // expires. A person is not inside a flicker-dominated blob: their own pixels do not toggle.
   const auto inside_artefact = [&](std::size_t i) {
     const Track& tr = tracks_[i];
-    if (static_cast<double>(tr.travel_px) >= p_.artefact_max_travel * std::max(tr.box.width, tr.box.height))
-      return false;
+    if (travelled(tr)) return false;
     const double area = static_cast<double>(pred_box[i].area());
     if (!(area > 0)) return false;
     for (std::size_t j = 0; j < blobs.size(); ++j) {
@@ -211,11 +222,12 @@ Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& 
     tr.box = b.box;
     tr.area = static_cast<float>(b.area);
     tr.dynamic_share = b.dynamic_share;
+    tr.relit = b.relit;
     const cv::Point2f d = tr.centroid - tr.origin;
     tr.travel_px = std::max(tr.travel_px, std::sqrt(d.dot(d)));
-    // A blinking screen flickers in place; a person who paced over the same pixels has travelled.
-    tr.artefact = static_cast<double>(b.dynamic_share) >= p_.artefact_dynamic_share &&
-                  static_cast<double>(tr.travel_px) < p_.artefact_max_travel * std::max(tr.box.width, tr.box.height);
+    // A blinking screen flickers (or is relit) in place; a person who paced over the same pixels has travelled.
+    tr.extent_px = std::max(tr.extent_px, static_cast<float>(std::max(b.box.width, b.box.height)));
+    tr.artefact = (static_cast<double>(b.dynamic_share) >= p_.artefact_dynamic_share || b.relit) && !travelled(tr);
     const BlobPattern& bp = patterns[static_cast<std::size_t>(tr.blob)];
     if (bp.valid) {
       tr.pattern = bp.pattern;
@@ -258,6 +270,14 @@ Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& 
           PatternView at;
           tr.match_ncc = extractor.match_nearby(bgr, tr.pattern, p_.hold_search, at);
           held = static_cast<double>(tr.match_ncc) >= p_.hold_ncc;
+          if (held && !model_mean.empty()) {
+            // The correlation ignores gain and offset: is there an object at all, or only the background?
+            tr.background_share = extractor.background_share(bgr, model_mean, model_threshold, tr.pattern, at);
+            if (static_cast<double>(tr.background_share) >= p_.absent_share) {
+              held = false;
+              if (!travelled(tr)) tr.artefact = true;
+            }
+          }
           if (held) tr.pattern.view = at;  // follow the small drift of a person standing
         }
         if (held) {
@@ -306,12 +326,15 @@ Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& 
     slot->box = b.box;
     slot->centroid = b.centroid;
     slot->origin = b.centroid;
+    slot->extent_px = static_cast<float>(std::max(b.box.width, b.box.height));
     slot->area = static_cast<float>(b.area);
     slot->born = slot->last_detected = slot->last_supported = t;
     slot->hits = 1;
     slot->blob = static_cast<int>(j);
     slot->dynamic_share = b.dynamic_share;
-    slot->artefact = static_cast<double>(b.dynamic_share) >= p_.artefact_dynamic_share;  // no travel yet
+    slot->relit = b.relit;
+    slot->background_share = 0.f;
+    slot->artefact = static_cast<double>(b.dynamic_share) >= p_.artefact_dynamic_share || b.relit;  // no travel yet
     if (patterns[j].valid) {
       slot->pattern = patterns[j].pattern;
       slot->has_pattern = true;

@@ -57,7 +57,7 @@ struct TrackerParams {
   // A track whose blob has at least this share of flickering pixels (see BackgroundParams::flicker_*) is a
   // blinking screen or similar, not a person: it is never held by its pattern and not protected from learning.
   double artefact_dynamic_share = 0.5;
-  // ... provided it has not travelled more than this share of its size since it was born.
+  // ... provided it has not travelled more than this share of its largest size since it was born.
   double artefact_max_travel = 0.5;
   // An unmatched, never-travelled track whose predicted box lies at least this share inside a blob an artefact
   // track claimed is that artefact too (it was born before the flicker was known).
@@ -66,6 +66,13 @@ struct TrackerParams {
   double group_area_ratio = 1.3;
   // Share of a track's predicted box that a matched blob must cover for the track to count as merged.
   double merge_cover = 0.3;
+  // Positive evidence for holding: NCC ignores gain and offset, so the pattern of a screen still "matches" the
+  // screen switched off, and a ghost's pattern matches the background it was. A hold candidate whose place lies
+  // within the background model (|i - mu| <= k sigma) in at least this share of its pattern's samples shows
+  // the background, not an object: it is not held, and if it never travelled it is an artefact (it was the
+  // background under another light all along). A person standing still is not absorbed (selective update), so
+  // their place keeps differing from the model.
+  double absent_share = 0.9;
 
   [[nodiscard]] bool valid() const noexcept;
 };
@@ -83,13 +90,18 @@ struct Track {
   MonoTime last_supported{};
   std::uint32_t hits = 0;
   float travel_px = 0.f;  // largest distance from where it was born
+  float extent_px = 0.f;  // largest max(width, height) of its detected blobs
   cv::Point2f origin;
   bool has_pattern = false;
   Pattern pattern;
   int blob = -1;  // index of the blob matched in this frame, -1 when none
   float match_ncc = 0.f;
   float dynamic_share = 0.f;  // of its last blob
-  bool artefact = false;      // dynamic_share >= TrackerParams::artefact_dynamic_share: not a person
+  bool relit = false;         // its last blob was the background under another gain (Blob::relit)
+  float background_share = 0.f;  // of the last hold test (TrackerParams::absent_share)
+  // Not a person: flickering (dynamic_share >= TrackerParams::artefact_dynamic_share), relit, or held by a
+  // pattern that matches the background, without having travelled.
+  bool artefact = false;
 };
 
 struct TrackerStep {
@@ -113,11 +125,15 @@ class Tracker {
   [[nodiscard]] static Expected<Tracker, TrackerError> create(const TrackerParams& params);
 
   // One frame. appearance_unreliable: the light just changed (brightness and colour features are ignored).
-  // bgr: the frame, for the hold test of unmatched tracks.
+  // bgr: the frame, for the hold test of unmatched tracks. model_mean, model_threshold: the background model's
+  // mean and k sigma (CV_8UC3, BackgroundModel::mean_image / threshold_image) for the hold test's positive
+  // evidence, or empty (no such test).
   [[nodiscard]] Expected<TrackerStep, TrackerError> update(const BlobExtractor::Blobs& blobs,
                                                            const BlobPatterns& patterns, const cv::Mat& bgr,
                                                            const PatternExtractor& extractor, MonoTime t,
-                                                           bool appearance_unreliable);
+                                                           bool appearance_unreliable,
+                                                           const cv::Mat& model_mean = cv::Mat(),
+                                                           const cv::Mat& model_threshold = cv::Mat());
 
   [[nodiscard]] const Tracks& tracks() const noexcept { return tracks_; }
   void clear() noexcept { tracks_.clear(); }
@@ -126,6 +142,8 @@ class Tracker {
   Tracker() = default;
   [[nodiscard]] double likelihood(const Track& tr, const cv::Point2f& pred, const Blob& b, const BlobPattern& bp,
                                   bool appearance_unreliable, float& ncc_out) const noexcept;
+
+  [[nodiscard]] bool travelled(const Track& tr) const noexcept;
 
   TrackerParams p_{};
   Tracks tracks_;

@@ -135,11 +135,22 @@ void dump_chain(const std::string& dir, std::int64_t f, const safety::PersonChai
   for (std::size_t c = 0; c < 2; ++c)
     for (const vision::Track& tr : chain.perception(c).tracks())
       std::fprintf(stderr, "dump f %lld cam %zu track %u conf %d art %d support %s box %d,%d %dx%d area %.0f "
-                   "travel %.1f dyn %.2f age %.1f s\n",
+                   "travel %.1f dyn %.2f relit %d bgshare %.2f age %.1f s\n",
                    static_cast<long long>(f), c, tr.id, tr.confirmed ? 1 : 0, tr.artefact ? 1 : 0,
                    vision::to_string(tr.support), tr.box.x, tr.box.y, tr.box.width, tr.box.height,
                    static_cast<double>(tr.area), static_cast<double>(tr.travel_px),
-                   static_cast<double>(tr.dynamic_share), static_cast<double>((chain.result().t - tr.born).count()) * 1e-9);
+                   static_cast<double>(tr.dynamic_share), tr.relit ? 1 : 0, static_cast<double>(tr.background_share),
+                   static_cast<double>((chain.result().t - tr.born).count()) * 1e-9);
+  for (std::size_t c = 0; c < 2; ++c) {
+    const auto& blobs = chain.perception(c).blobs();
+    for (std::size_t i = 0; i < blobs.size(); ++i)
+      std::fprintf(stderr, "dump f %lld cam %zu blob %zu cls %d supp %d box %d,%d %dx%d area %d robot %d dyn %.2f "
+                   "structure %.2f relit %d\n",
+                   static_cast<long long>(f), c, i, static_cast<int>(blobs[i].cls), blobs[i].suppressed ? 1 : 0,
+                   blobs[i].box.x, blobs[i].box.y, blobs[i].box.width, blobs[i].box.height, blobs[i].area,
+                   blobs[i].robot_area, static_cast<double>(blobs[i].dynamic_share),
+                   static_cast<double>(blobs[i].structure_ncc), blobs[i].relit ? 1 : 0);
+  }
 }
 
 struct FaultRecord {
