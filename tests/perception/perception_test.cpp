@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <functional>
 #include <random>
 
 #include "tests/perception/test_support.hpp"
@@ -325,6 +326,143 @@ TEST(Perception, BlinkingScreenLeavesNoPersonTrack) {
         if (t.confirmed && !t.artefact && (t.box & screen).area() > 0) ++person_tracks_late;
   }
   EXPECT_EQ(person_tracks_late, 0);
+}
+
+// --- Session 6: objects that are not people (issues #3 and #5) ---------------------------------------------
+
+// Confirmed person tracks (what the chain turns into persons) overlapping `r`.
+int person_tracks_over(const PerceptionPipeline& p, const cv::Rect& r) {
+  int n = 0;
+  for (const Track& t : p.tracks())
+    if (t.confirmed && !t.artefact && (t.box & r).area() > 0) ++n;
+  return n;
+}
+
+// Commissioning reference the way config::ReferenceRecorder makes it: per pixel and channel the mean and the
+// standard deviation of the recorded frames of the empty workspace.
+void record_reference(Sequence& s, int frames, const std::function<void(int)>& draw, cv::Mat& mean, cv::Mat& sigma) {
+  cv::Mat sum(480, 640, CV_64FC3, cv::Scalar::all(0)), sum2(480, 640, CV_64FC3, cv::Scalar::all(0)), f64;
+  for (int f = 0; f < frames; ++f) {
+    s.render(nullptr);
+    draw(f);
+    s.frame.convertTo(f64, CV_64FC3);
+    sum += f64;
+    sum2 += f64.mul(f64);
+  }
+  cv::Mat m = sum / frames, var = sum2 / frames - m.mul(m), sd;
+  var = cv::max(var, 0.0);
+  cv::sqrt(var, sd);
+  m.convertTo(mean, CV_32FC3);
+  sd.convertTo(sigma, CV_32FC3);
+}
+
+// A screen that blinks (2 s on, 2 s off) and was seen doing so while the empty workspace was commissioned is
+// never a person, from its first toggle on: the reference's spread there (two levels 195 apart: sigma 97) is
+// beyond what one Gaussian of the model holds, so its pixels are dynamic background. A person who walks in
+// beside it and stands still for 20 s keeps one confirmed person track throughout (selective update).
+TEST(Perception, ScreenBlinkingDuringCommissioningIsNeverAPersonButAStandingPersonIs) {
+  Sequence s;
+  const cv::Rect screen(420, 150, 30, 20);
+  const auto draw_screen = [&](int f) {
+    const bool bright = ((f + 30) / 60) % 2 == 0;  // on 0-29, off 30-89, on 90-149, ...
+    cv::rectangle(s.frame, screen, bright ? cv::Scalar(235, 235, 235) : cv::Scalar(40, 40, 40), cv::FILLED);
+  };
+  cv::Mat mean, sigma;
+  record_reference(s, 60, draw_screen, mean, sigma);
+  PerceptionPipeline p = make(s.cam);
+  ASSERT_TRUE(p.set_reference(mean, sigma, cv::Mat1b()));
+  const cv::Rect stop(360, 150, 26, 70);  // 34 px left of the screen
+  std::uint32_t id = 0;
+  int screen_persons = 0;
+  for (int f = 0; f < 90 + 30 + 20 * 30; ++f) {
+    const bool walking = f >= 90 && f < 120, standing = f >= 120;
+    const cv::Rect r = walking ? cv::Rect(stop.x - 3 * (120 - f), stop.y, stop.width, stop.height) : stop;
+    s.render(walking || standing ? &r : nullptr);
+    draw_screen(f);
+    ASSERT_TRUE(p.process(s.frame, test::frame_time(f), {})) << f;
+    screen_persons += person_tracks_over(p, screen);
+    if (standing) {
+      const Track* t = track_over(p, stop);
+      ASSERT_NE(t, nullptr) << "frame " << f;
+      EXPECT_TRUE(t->confirmed && !t->artefact) << "frame " << f;
+      if (id == 0) id = t->id;
+      EXPECT_EQ(t->id, id) << "frame " << f;
+    }
+  }
+  EXPECT_EQ(screen_persons, 0);
+}
+
+// "Text": two light rows, two dark rows.
+void draw_poster(cv::Mat3b& img, const cv::Rect& r) {
+  for (int y = r.y; y < r.y + r.height; ++y)
+    img(cv::Rect(r.x, y, r.width, 1)).setTo((y - r.y) % 4 < 2 ? cv::Vec3b(140, 145, 150) : cv::Vec3b(50, 55, 60));
+}
+
+// A textured poster lit by a lamp that is switched on and off (gain 1.6) is the background under another light,
+// not an object: every gradient of the blob is the model's times one gain. No person track is ever made of it.
+TEST(Perception, PosterLitByALampIsNotAPerson) {
+  Sequence s;
+  const cv::Rect poster(140, 300, 50, 36);
+  draw_poster(s.background, poster);
+  PerceptionPipeline p = make(s.cam);
+  int persons = 0;
+  for (int f = 0; f < 600; ++f) {
+    s.render(nullptr);
+    const bool lamp = f >= 120 && (f / 90) % 2 == 0;  // on from 4 s, 3 s on / 3 s off
+    if (lamp) {
+      cv::Mat roi = s.frame(poster);
+      roi.convertTo(roi, -1, 1.6);
+    }
+    ASSERT_TRUE(p.process(s.frame, test::frame_time(f), {})) << f;
+    persons += person_tracks_over(p, poster);
+  }
+  EXPECT_EQ(persons, 0);
+}
+
+// Holding needs positive evidence. With the relit test off, the lit poster becomes a track; once the lamp is off
+// the track's pattern still correlates with the poster (correlation ignores gain), but its place is the
+// background model again: the track is not held, it is an artefact (it never travelled) and it expires.
+TEST(Perception, TrackWhosePlaceShowsTheBackgroundIsNotHeld) {
+  Sequence s;
+  const cv::Rect poster(140, 300, 50, 36);
+  draw_poster(s.background, poster);
+  PerceptionParams params;
+  params.relit_min_ncc = 0.0;
+  PerceptionPipeline p = make(s.cam, params);
+  bool tracked = false;
+  for (int f = 0; f < 300; ++f) {
+    s.render(nullptr);
+    if (f >= 120 && f < 180) {  // lamp on for 2 s
+      cv::Mat roi = s.frame(poster);
+      roi.convertTo(roi, -1, 1.6);
+    }
+    ASSERT_TRUE(p.process(s.frame, test::frame_time(f), {})) << f;
+    if (f == 179) tracked = person_tracks_over(p, poster) > 0;  // without the test it is taken for an object
+    if (f >= 182) {
+      EXPECT_EQ(person_tracks_over(p, poster), 0) << "frame " << f;
+    }
+    if (f >= 180 + 3 * 30) {
+      for (const Track& t : p.tracks()) EXPECT_EQ((t.box & poster).area(), 0) << "frame " << f;
+    }
+  }
+  EXPECT_TRUE(tracked);
+}
+
+// A person stands still from the first frame (no reference: the model is built with them in it), then walks
+// away after 5 s. The place they stood now differs from the model (a ghost); it must not become a person.
+TEST(Perception, GhostLeftByAPersonWhoLeavesIsNotAPerson) {
+  Sequence s;
+  PerceptionPipeline p = make(s.cam);
+  const cv::Rect stand(300, 150, 26, 70);
+  int ghost_persons = 0;
+  for (int f = 0; f < 450; ++f) {
+    const int dx = f < 150 ? 0 : 3 * (f - 150);  // leaves to the right at 3 px per frame
+    const cv::Rect r(stand.x + dx, stand.y, stand.width, stand.height);
+    s.render(r.x < 640 ? &r : nullptr);
+    ASSERT_TRUE(p.process(s.frame, test::frame_time(f), {})) << f;
+    if (f >= 150 + 30) ghost_persons += person_tracks_over(p, stand);
+  }
+  EXPECT_EQ(ghost_persons, 0);
 }
 
 }  // namespace
