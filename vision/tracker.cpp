@@ -198,7 +198,8 @@ Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& 
     bool group = false;
     if (static_cast<double>(b.area) > p_.group_area_ratio * static_cast<double>(tr.area)) {
       for (std::size_t o = 0; o < tracks_.size(); ++o) {
-        if (o == i || !tracks_[o].confirmed || tracks_[o].blob >= 0) continue;
+        // An artefact (a screen the person walks past) does not make the person's blob a group.
+        if (o == i || !tracks_[o].confirmed || tracks_[o].artefact || tracks_[o].blob >= 0) continue;
         if (static_cast<double>((pred_box[o] & b.box).area()) >= p_.merge_cover * pred_box[o].area()) group = true;
       }
     }

@@ -27,6 +27,8 @@
 //   stop_margin_m_min   over the stop episodes that start with cause kProtectiveField: min over people of the true
 //                       distance at the first frame, minus P. Negative: STOP came after the entry.
 //   false_stops         stop episodes during which nobody is, at any frame, truly within P + 0.5 m.
+//   false_stops_startup_interlock  of those, the start-up episode when it never had cause kProtectiveField: the
+//                       restart interlock's clear time after power-on (nothing was detected), reported apart.
 //   faults              each transition into FAULT, with its cause and time; plus the set of causes seen.
 //   decisions_per_s     Monitor::step calls per second of the thread's time spent inside step() (throughput).
 #include <algorithm>
@@ -202,6 +204,8 @@ int run_safety(const SafetyOptions& o) {
   };
   std::map<int, PersonMemo> memo;
   std::uint64_t entries = 0, missed = 0, false_stops = 0, chain_errors = 0, protective_stops = 0;
+  std::uint64_t false_startup_interlock = 0;
+  bool episode_startup = false, episode_field = false;  // the current episode began at start-up / had kProtectiveField
   (void)prev_cause;
   double margin_min = std::numeric_limits<double>::infinity();
   std::vector<FaultRecord> faults;
@@ -286,6 +290,8 @@ int run_safety(const SafetyOptions& o) {
     if (field_stop && !in_episode) {
       in_episode = true;
       justified = false;
+      episode_startup = stop_episodes == 0 && prev_cause == safety::Cause::kStartup;
+      episode_field = false;
       ++stop_episodes;
       if (d.cause == safety::Cause::kProtectiveField) {
         ++protective_stops;
@@ -293,9 +299,11 @@ int run_safety(const SafetyOptions& o) {
       }
     }
     if (in_episode && min_truth <= P + 0.5) justified = true;
+    if (in_episode && d.cause == safety::Cause::kProtectiveField) episode_field = true;
     if (in_episode && !field_stop) {
       in_episode = false;
       if (!justified) ++false_stops;
+      if (!justified && episode_startup && !episode_field) ++false_startup_interlock;
     }
     if (s == safety::SafetyState::kFault) {
       ++fault_frames[hex(d.cause) + " " + safety::cause_message(d.cause)];
@@ -311,6 +319,7 @@ int run_safety(const SafetyOptions& o) {
     prev_cause = d.cause;
   }
   if (in_episode && !justified) ++false_stops;
+  if (in_episode && !justified && episode_startup && !episode_field) ++false_startup_interlock;
   const double dps = step_s > 0.0 ? static_cast<double>(steps) / step_s : 0.0;
   if (o.json) {
     JsonWriter j;
@@ -318,7 +327,7 @@ int run_safety(const SafetyOptions& o) {
     j.field("protective_entries", entries).field("missed_stops", missed);
     j.field("stop_margin_m_min", std::isfinite(margin_min) ? margin_min : std::numeric_limits<double>::quiet_NaN());
     j.field("stop_episodes", stop_episodes).field("protective_stops", protective_stops);
-    j.field("false_stops", false_stops);
+    j.field("false_stops", false_stops).field("false_stops_startup_interlock", false_startup_interlock);
     j.begin_array("faults");
     for (const auto& fr : faults)
       j.begin_object().field("t_s", fr.t_s).field("cause", hex(fr.cause)).field("message",
