@@ -26,9 +26,13 @@
 //                       RUN/SLOW or from the start-up STOP (the first field STOP after start counts as well).
 //   stop_margin_m_min   over the stop episodes that start with cause kProtectiveField: min over people of the true
 //                       distance at the first frame, minus P. Negative: STOP came after the entry.
-//   false_stops         stop episodes during which nobody is, at any frame, truly within P + 0.5 m.
-//   false_stops_startup_interlock  of those, the start-up episode when it never had cause kProtectiveField: the
-//                       restart interlock's clear time after power-on (nothing was detected), reported apart.
+//   false_stops         stop episodes during which nobody is, at any frame, truly within P + 0.5 m; not counted:
+//                       the power-on episode when it never had cause kProtectiveField (nothing was detected: the
+//                       arm had not started yet and waits for the restart interlock's clear time, as a start after
+//                       power-on must), reported as false_stops_startup_interlock. A power-on episode that false
+//                       detections prolonged (cause kProtectiveField with nobody near) is a false stop.
+//   false_stops_startup_interlock  0 or 1: the power-on episode above.
+//   false_stops_with_startup        false_stops + false_stops_startup_interlock (the definition before session 6).
 //   faults              each transition into FAULT, with its cause and time; plus the set of causes seen.
 //   decisions_per_s     Monitor::step calls per second of the thread's time spent inside step() (throughput).
 #include <algorithm>
@@ -302,8 +306,8 @@ int run_safety(const SafetyOptions& o) {
     if (in_episode && d.cause == safety::Cause::kProtectiveField) episode_field = true;
     if (in_episode && !field_stop) {
       in_episode = false;
-      if (!justified) ++false_stops;
       if (!justified && episode_startup && !episode_field) ++false_startup_interlock;
+      else if (!justified) ++false_stops;
     }
     if (s == safety::SafetyState::kFault) {
       ++fault_frames[hex(d.cause) + " " + safety::cause_message(d.cause)];
@@ -318,8 +322,8 @@ int run_safety(const SafetyOptions& o) {
     prev_out = s;
     prev_cause = d.cause;
   }
-  if (in_episode && !justified) ++false_stops;
   if (in_episode && !justified && episode_startup && !episode_field) ++false_startup_interlock;
+  else if (in_episode && !justified) ++false_stops;
   const double dps = step_s > 0.0 ? static_cast<double>(steps) / step_s : 0.0;
   if (o.json) {
     JsonWriter j;
@@ -328,6 +332,7 @@ int run_safety(const SafetyOptions& o) {
     j.field("stop_margin_m_min", std::isfinite(margin_min) ? margin_min : std::numeric_limits<double>::quiet_NaN());
     j.field("stop_episodes", stop_episodes).field("protective_stops", protective_stops);
     j.field("false_stops", false_stops).field("false_stops_startup_interlock", false_startup_interlock);
+    j.field("false_stops_with_startup", false_stops + false_startup_interlock);
     j.begin_array("faults");
     for (const auto& fr : faults)
       j.begin_object().field("t_s", fr.t_s).field("cause", hex(fr.cause)).field("message",
