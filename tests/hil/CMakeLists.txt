@@ -95,6 +95,14 @@ safetyd_hil_guest_program(_hil_armsim safety-armsim)
 safetyd_hil_guest_program(_hil_safetyctl safetyctl)
 if(_hil_safetyd AND _hil_armsim AND _hil_safetyctl)
   set(_g ${CMAKE_CURRENT_SOURCE_DIR}/guest/etc)
+  # The scenario replays (hil.daemon.scenario_*) replay these files exactly as the repository has them; hil-scene
+  # rewrites only their timing and the guest's lens in the guest (docs/hil.md, "Scenario replays").
+  file(GLOB _hil_scenarios CONFIGURE_DEPENDS ${SAFETYD_ROOT}/config/scenarios/*.toml)
+  set(_hil_scenario_args "")
+  foreach(_s ${_hil_scenarios})
+    get_filename_component(_sn ${_s} NAME)
+    list(APPEND _hil_scenario_args --file ${_s}:/usr/share/hil/scenarios/${_sn})
+  endforeach()
   safetyd_hil_checks(daemon ${CMAKE_CURRENT_SOURCE_DIR}/checks/daemon.checks
                      bash ${CMAKE_CURRENT_SOURCE_DIR}/run-systemd.sh @OUT@ ${CMAKE_CURRENT_SOURCE_DIR}/checks/daemon.checks
                      # OpenCV's Debian build brings ~250 shared libraries (~300 MB) into the RAM root.
@@ -112,7 +120,8 @@ if(_hil_safetyd AND _hil_armsim AND _hil_safetyctl)
                      --file ${_g}/safetyd-hil.toml:/etc/safetyd/robot.toml
                      # Pristine copy: the rows of hil-gpio.sh start from it (earlier rows edit robot.toml).
                      --file ${_g}/safetyd-hil.toml:/usr/share/hil/safetyd-hil.toml
-                     --file ${_g}/hil_walk_in_stop.toml:/etc/safetyd/hil_walk_in_stop.toml)
+                     --file ${_g}/hil_walk_in_stop.toml:/etc/safetyd/hil_walk_in_stop.toml
+                     ${_hil_scenario_args})
   # The fault matrix shares one boot: about 25-30 min of guest time on this loaded 2-core host (docs/hil.md: the rows
   # before the fault matrix about 300 s, the registered fault and GPIO rows 1330-1485 s with their retries). Twice
   # that (rounded up) for a slower CI host: 3600 s for QEMU; ctest's limit adds a fresh machine's image build (~5 min).

@@ -25,7 +25,7 @@ hil_add_modules "${ROOT}" "${KDIR}"
 install -m 0755 "${HIL_DIR}/guest/hil-checks.sh" "${ROOT}/usr/lib/hil/hil-checks.sh"
 install -m 0755 "${HIL_DIR}/guest/hil-setup.sh" "${ROOT}/usr/bin/hil-setup.sh"
 install -m 0755 "${HIL_DIR}/guest/hil-until" "${HIL_DIR}/guest/hil-safetyd.sh" "${HIL_DIR}/guest/hil-gpio.sh" \
-  "${ROOT}/usr/bin/"
+  "${HIL_DIR}/guest/hil-scene" "${ROOT}/usr/bin/"
 install -m 0644 "${CHECKS}" "${ROOT}/etc/hil/checks"
 install -m 0644 "${HIL_DIR}/guest/hil-checks.service" "${HIL_DIR}/guest/hil-fail.service" \
   "${HIL_DIR}/guest/hil-watchdog-demo.service" "${HIL_DIR}/guest/hil-armsim.service" "${ROOT}/etc/systemd/system/"

@@ -257,4 +257,43 @@ gpio_reset_line() {
   say "press while occupied refused; daemon $(prop StatusText), outputs $(outs)"
 }
 
+
+# Scenario replay of config/scenarios/present_at_start.toml (the file as copied into the image, rewritten by
+# hil-scene: lens, frame rate, arm pose; no shift, since the person is there from the first frame and stays) with
+# the GPIO outputs on: the daemon starts with the person in the field and must never let the arm move while they are
+# there (the file's truth). For the file's duration + 10 s of scene time: both permissions stay de-energised in every
+# poll, the arm accepts no RUN/SLOW and never runs, and presses on the reset line (1 s, inside the valid window)
+# are refused; at least one refusal names the person ("someone is in the protective field"), and the daemon reports
+# the person. No press may be accepted while they are there.
+scenario_present_at_start() {
+  gpio_chip
+  src=/usr/share/hil/scenarios/present_at_start.toml; sc=/etc/safetyd/hil_s_present_at_start.toml
+  [ "$(hil-scene shift "$src")" = 0 ] || fail "$src: nobody present at the start?"
+  hil-scene rewrite "$src" "$sc" 0 || fail "hil-scene rewrite"
+  say "replaying $src unshifted; truth (scene s): $(hil-scene truth "$sc")"
+  echo pull-down >"$SIM/sim_gpio6/pull"
+  fresh_start 240 "$(WIRING)" hil_s_present_at_start.toml
+  pid="$(daemon_pid)"; m="$(tl_mark)"
+  origin="$(journalctl -u "$U" _PID="$pid" --no-pager | sed -n 's/.*scene clock origin at monotonic \([0-9.]*\) s.*/\1/p' | tail -n 1)"
+  [ -n "$origin" ] || fail "no scene clock origin in the daemon's start-up line"
+  dur="$(sed -n 's/^duration_s = .*# HIL: \([0-9.]*\) + .*/\1/p' "$sc")"
+  end="$(awk -v o="$origin" -v d="$dur" 'BEGIN { print int(o + d + 10) + 1 }')"
+  n=0; seen=0; presses=0
+  while [ "$(up_s)" -lt "$end" ]; do
+    n=$((n + 1))
+    [ "$(lv 0)$(lv 1)" = 00 ] || fail "outputs $(outs) with the person in the field (daemon $(prop StatusText))"
+    prop StatusText | grep -qE ', [1-9][0-9]* people' && seen=$((seen + 1))
+    if [ $((n % 3)) = 1 ]; then press_reset_line; presses=$((presses + 1)); else sleep 1; fi
+    [ "$(arm_state_now)" = STOPPED ] || fail "the arm is $(arm_state_now) with the person in the field"
+  done
+  j="$(journalctl -u "$U" _PID="$pid" --no-pager)"
+  echo "$j" | grep -m2 'reset-refused'
+  ! echo "$j" | grep -q 'reset-accepted' || fail "a reset was accepted with the person in the field: $(echo "$j" | grep -m1 'reset-accepted')"
+  refused="$(echo "$j" | grep -c 'reset-refused.*someone is in the protective field')"
+  ! tl_since "$m" | grep -qE '"event":"command","cmd":"(RUN|SLOW)"' || fail "the arm was commanded to move"
+  say "until scene time $dur + 10 s: $n polls with outputs $(outs), the person reported in $seen; $presses presses on the reset line, $refused refused for the person in the field; arm $(arm_state_now), no RUN/SLOW accepted"
+  [ "$seen" -gt 0 ] || fail "the daemon never reported the person"
+  [ "$refused" -gt 0 ] || fail "no press was refused for the person in the field"
+}
+
 "$@"

@@ -563,4 +563,160 @@ stage_stall() {
   hil-until 90 sh -c "test \"\$(systemctl show -p ActiveState --value $U)\" = active" || fail "not active again"
 }
 
+
+# ----------------------------------------------------------------------------------------------------------------
+# Scenario replays (issue 8): every file of config/scenarios/, copied into the image unchanged
+# (/usr/share/hil/scenarios), replayed end to end by the daemon under its unit. hil-scene rewrites only the timing
+# (every event + D s, so that it comes once the restarted daemon can be at RUN; D = 0 when someone is there at the
+# start) and the guest's lens, frame rate and arm pose; the checks come from the file's own truth (hil-scene truth:
+# the people's waypoints and speeds, the camera_fault windows, the light switch).
+SCN=/usr/share/hil/scenarios
+# scenario_prepare NAME: writes /etc/safetyd/hil_s_NAME.toml and /tmp/truth.NAME; sets SD (the shift).
+scenario_prepare() {
+  src="$SCN/$1.toml"
+  [ -f "$src" ] || fail "no $src in the image"
+  SD="$(hil-scene shift "$src")" || fail "hil-scene shift $src"
+  hil-scene rewrite "$src" "/etc/safetyd/hil_s_$1.toml" "$SD" || fail "hil-scene rewrite $src"
+  hil-scene truth "/etc/safetyd/hil_s_$1.toml" >"/tmp/truth.$1" || fail "hil-scene truth"
+  say "replaying $src ($(sed -n 's/^description = //p' "$src")), event times + $SD s; truth in scene seconds:"
+  sed 's/^/  /' "/tmp/truth.$1"
+}
+# A number of robot.toml (the first "KEY = number" line), or $2 if the file leaves it out.
+conf_num() { v="$(awk -v k="$1" '$1 == k && $2 == "=" { print $3; exit }' "$CONF")"; echo "${v:-$2}"; }
+# The system response time T_r the fields are sized for (docs/safety.md): frame period + processing deadline +
+# output cycle + arm reaction + stereo skew limit, in s.
+response_time_s() {
+  awk -v a="$(conf_num frame_period_ms 0)" -v b="$(conf_num processing_deadline_ms 0)" -v c="$(conf_num output_cycle_ms 0)" \
+      -v d="$(conf_num arm_reaction_ms 0)" -v e="$(conf_num max_stereo_skew_ms 0)" 'BEGIN { printf "%.3f", (a + b + c + d + e) / 1000 }'
+}
+# Monotonic time (s) of the timeline line on stdin: the arm controller's clock at t = 0 plus its t.
+tl_mono() { awk -v c="$(head -n 1 "$TL" | jnum clock_s)" -v t="$(jnum t)" 'BEGIN { printf "%.3f", c + t }'; }
+# The file's own duration (the rewrite keeps it in a comment).
+scene_duration() { sed -n 's/^duration_s = .*# HIL: \([0-9.]*\) + .*/\1/p' "/etc/safetyd/hil_s_$1.toml"; }
+
+scenario_replay() {
+  name="$1"
+  scenario_prepare "$name"
+  T=/tmp/truth.$name
+  if [ "$SD" = 0 ] && grep -q '^person ' "$T"; then scenario_present "$name"
+  elif grep -qE '^(person|fault) ' "$T"; then scenario_events "$name"
+  else scenario_empty "$name"; fi
+}
+
+# Protective entries and camera faults: the daemon at RUN before the first event; the entry gives STOP cause 2
+# (protective field) accepted by safety-armsim from RUN, and the arm at standstill before the first closest approach
+# of anyone (margin printed); every camera fault gives STOP/FAULT with that camera's cause at the arm within
+# frames-to-detect x frame period + T_r of the fault's start (cover: 1 frame, freeze: diagnostics.frozen_frames);
+# the arm ends STOPPED. Up to 3 attempts when the daemon was stopped for another cause (a TCG-latched fault) when an
+# event came, as scene_event does; a late stop fails the row at once.
+scenario_events() {
+  name="$1"; T=/tmp/truth.$name
+  entry="$(awk '$1 == "person" { if (e == "" || $4 < e) e = $4 } END { print e }' "$T")"
+  closest="$(awk '$1 == "person" { if (c == "" || $6 < c) c = $6 } END { print c }' "$T")"
+  f0="$(awk '$1 == "fault" { if (f == "" || $4 < f) f = $4 } END { print f }' "$T")"
+  if [ -n "$entry" ] && { [ -z "$f0" ] || awk -v a="$entry" -v b="$f0" 'BEGIN { exit !(a <= b) }'; }; then
+    first="$entry"; cause=2; limit="$(awk -v c="$closest" 'BEGIN { print int(c + 20) }')"
+  else
+    first="$f0"; kind="$(awk -v f="$f0" '$1 == "fault" && $4 == f { print $3; exit }' "$T")"
+    case "$kind" in cover) cause=4099 ;; freeze) cause=4098 ;; stop) cause=4097 ;; *) fail "fault kind $kind" ;; esac
+    limit="$(awk -v f="$f0" 'BEGIN { print int(f + 25) }')"
+  fi
+  tr="$(response_time_s)"; fp="$(awk -v a="$(conf_num frame_period_ms 0)" 'BEGIN { printf "%.3f", a / 1000 }')"
+  ff="$(conf_num frozen_frames 2)"
+  grep '^fault ' "$T" >/tmp/faults.$name || true
+  USE_SCENE_DONE=""; ok=""
+  for a in 1 2 3; do
+    scene_event_attempt "hil_s_$name.toml" "${first%.*}" "$cause" "$limit" || continue
+    origin="$(scene_origin)"; [ -n "$origin" ] || fail "no scene clock origin in the daemon's start-up line"
+    echo "$EV_CMD"
+    tl_wait "$EV_STOP_FROM" "$STOPPED" 10 || fail "the arm did not stop"
+    st="$(tl_first "$EV_STOP_FROM" "$STOPPED")"; echo "$st"
+    still="$(echo "$st" | tl_mono)"
+    if [ "$cause" = 2 ]; then
+      awk -v o="$origin" -v e="$entry" -v c="$closest" -v s="$still" -v tc="$(echo "$EV_CMD" | tl_mono)" 'BEGIN {
+        printf "protective entry at scene %.2f s: STOP (cause 2) accepted %.2f s and the arm at standstill %.2f s after it; first closest approach %.2f s after the entry: margin %.2f s\n", e, tc - (o + e), s - (o + e), c - e, o + c - s
+        exit !(s < o + c) }' || fail "the arm was not at standstill before the person's closest approach"
+    fi
+    # Every camera fault of the file: its cause at the arm, within the detection bound of its start.
+    missed=""
+    while read -r _ cam kind fs fe; do
+      case "$kind" in cover) code=4099; n=1 ;; freeze) code=4098; n="$ff" ;; stop) code=4097; n=1 ;; *) fail "fault kind $kind" ;; esac
+      left="$(awk -v o="$origin" -v f="$fe" -v u="$(cut -d' ' -f1 /proc/uptime)" 'BEGIN { l = int(o + f + 10 - u) + 1; print (l < 5 ? 5 : l) }')"
+      tl_wait "$EV_MARK" "\"event\":\"command\",\"cmd\":\"(STOP|FAULT)\".*\"cause\":$code," "$left" &
+      if ! reset_while $!; then
+        say "attempt $a: no STOP/FAULT with cause $code (camera $cam $kind from scene $fs s); commands since RUN:"
+        tl_since "$EV_MARK" | grep '"event":"command"' | tail -n 5
+        journalctl -u "$U" _PID="$(main_pid)" --no-pager | grep -E 'transition state=(STOP|FAULT)' | tail -n 3
+        missed=1; break
+      fi
+      fc="$(tl_first "$EV_MARK" "\"event\":\"command\",\"cmd\":\"(STOP|FAULT)\".*\"cause\":$code,")"; echo "$fc"
+      awk -v o="$origin" -v f="$fs" -v t="$(echo "$fc" | tl_mono)" -v n="$n" -v p="$fp" -v r="$tr" 'BEGIN {
+        b = n * p + r; printf "camera fault at scene %.2f s: its cause accepted at the arm %.2f s after its start (bound %d frame(s) x %.2f s + T_r %.3f s = %.2f s)\n", f, t - (o + f), n, p, r, b
+        exit !(t - (o + f) <= b) }' || fail "the camera fault reached the arm later than its bound"
+    done </tmp/faults.$name
+    [ -z "$missed" ] || continue
+    ok=1; say "scenario $name: every event seen on attempt $a"; break
+  done
+  [ -n "$ok" ] || fail "3 attempts, none showed every event of $name from RUN"
+}
+
+# Nobody in the room: the daemon reaches RUN and the arm runs; for the file's whole duration of scene time after the
+# first RUN every command the arm accepted is listed. A protective STOP or SLOW (cause 2, nobody there) is a false
+# stop and fails the row; a TCG-latched fault (deadline-missed, camera-timeout) is reset as an operator would, and
+# said, as elsewhere.
+scenario_empty() {
+  name="$1"
+  use_scene "hil_s_$name.toml"
+  m="$RESTART_MARK"
+  wait_arm_running 90
+  r="$(tl_line "$m" '"event":"command","cmd":"RUN"')"; [ -n "$r" ] || fail "no RUN accepted"
+  tl_first "$m" '"event":"command","cmd":"RUN"'
+  dur="$(scene_duration "$name")"
+  say "arm RUNNING; watching ${dur} s (the file's duration)"
+  sleep "$dur" &
+  reset_while $! || true
+  tl_since "$r" | grep '"event":"command"' | head -n 10
+  stops="$(tl_since "$r" | grep '"event":"command"' | grep -vc '"cmd":"RUN"')"
+  say "over ${dur} s after the first RUN: $stops other command(s) accepted; arm now $(arm_state_now)"
+  ! tl_since "$r" | grep -qE '"event":"command","cmd":"(STOP|SLOW)".*"cause":2,' ||
+    fail "false protective stop in the empty room: $(tl_since "$r" | grep -m1 -E '"cause":2,')"
+  [ "$(arm_state_now)" = RUNNING ] || say "the arm is $(arm_state_now) at the end (the commands above say why)"
+}
+
+# Someone there from the first frame (the file's truth: start_s 0, and they stay): the daemon, started with them in
+# the field, must never command RUN or SLOW while they are there. Watched for the file's duration + 10 s of scene
+# time, with an operator's reset every 2 s (so a field wrongly judged clear would be released and shown); at least
+# one reset must be refused with "someone is in the protective field", and the daemon must have reported the person.
+scenario_present() {
+  name="$1"
+  use_scene "hil_s_$name.toml"
+  m="$RESTART_MARK"
+  hil-until 30 sh -c "journalctl -u $U _PID=\$(systemctl show -p MainPID --value $U) --no-pager | grep -q 'scene clock origin'" ||
+    fail "no scene clock origin"
+  origin="$(scene_origin)"
+  dur="$(scene_duration "$name")"
+  end="$(awk -v o="$origin" -v d="$dur" 'BEGIN { print int(o + d + 10) + 1 }')"
+  seen=0; refused=0; n=0
+  while [ "$(cut -d. -f1 /proc/uptime)" -lt "$end" ]; do
+    n=$((n + 1))
+    st="$(prop StatusText)"
+    if echo "$st" | grep -qE ', [1-9][0-9]* people'; then seen=$((seen + 1)); fi
+    if safetyctl reset >/tmp/reset.out 2>&1; then say "operator reset accepted (daemon was: $st)"
+    elif grep -q 'someone is in the protective field' /tmp/reset.out; then refused=$((refused + 1)); fi
+    if tl_since "$m" | grep -qE '"event":"command","cmd":"(RUN|SLOW)"'; then break; fi
+    sleep 2
+  done
+  tl_since "$m" | grep '"event":"command"' | head -n 5
+  say "until scene time $dur + 10 s: $n polls, the person reported in $seen, resets refused (person in the field) $refused; daemon $(prop StatusText); arm $(arm_state_now)"
+  ! tl_since "$m" | grep -qE '"event":"command","cmd":"(RUN|SLOW)"' ||
+    fail "the arm was commanded to move with the person in the field: $(tl_since "$m" | grep -m1 -E '"cmd":"(RUN|SLOW)"')"
+  [ "$(arm_state_now)" = STOPPED ] || fail "the arm is $(arm_state_now)"
+  [ "$seen" -gt 0 ] || fail "the daemon never reported the person (no RUN, but not for the person)"
+  [ "$refused" -gt 0 ] || fail "no reset was refused for the person in the field"
+  if grep -q '^switch ' "/tmp/truth.$name"; then
+    say "light switch (scene s): $(grep '^switch ' "/tmp/truth.$name" | tr '\n' ' '); the daemon's transitions:"
+    journalctl -u "$U" _PID="$(main_pid)" --no-pager | grep -E 'transition state=' | tail -n 5
+  fi
+}
+
 "$@"
