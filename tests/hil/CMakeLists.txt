@@ -24,7 +24,7 @@ target_link_options(hil_probe PRIVATE -static)
 # -Wnull-dereference false positives that -O1 does not.
 #   safetyd_hil_guest_program(VAR TARGET): VAR = path of TARGET's guest build ("" if TARGET does not exist).
 set(_hil_guest_targets "")
-foreach(_t safetyd safety-armsim safetyctl)
+foreach(_t safetyd safety-armsim safetyctl safety-eval)
   if(TARGET ${_t})
     list(APPEND _hil_guest_targets ${_t})
   endif()
@@ -93,6 +93,14 @@ safetyd_hil_checks(systemd ${CMAKE_CURRENT_SOURCE_DIR}/checks/systemd.checks
 safetyd_hil_guest_program(_hil_safetyd safetyd)
 safetyd_hil_guest_program(_hil_armsim safety-armsim)
 safetyd_hil_guest_program(_hil_safetyctl safetyctl)
+# safety-eval records the commissioning reference (the empty workspace) for the scenario replays with someone
+# present from the start, as an installer does (docs/performance.md, "Commissioning reference in the daemon").
+# (Without it those rows fail in the guest: "safety-eval: not found".)
+safetyd_hil_guest_program(_hil_eval safety-eval)
+set(_hil_eval_arg "")
+if(_hil_eval)
+  set(_hil_eval_arg --bin ${_hil_eval}:/usr/bin/safety-eval)
+endif()
 if(_hil_safetyd AND _hil_armsim AND _hil_safetyctl)
   set(_g ${CMAKE_CURRENT_SOURCE_DIR}/guest/etc)
   # The scenario replays (hil.daemon.scenario_*) replay these files exactly as the repository has them; hil-scene
@@ -114,6 +122,7 @@ if(_hil_safetyd AND _hil_armsim AND _hil_safetyctl)
                      --bin ${_hil_safetyd}:/usr/bin/safetyd
                      --bin ${_hil_armsim}:/usr/bin/safety-armsim
                      --bin ${_hil_safetyctl}:/usr/bin/safetyctl
+                     ${_hil_eval_arg}
                      --file ${SAFETYD_ROOT}/systemd/safetyd.service:/usr/lib/systemd/system/safetyd.service
                      --file ${SAFETYD_ROOT}/systemd/safetyd.sysusers:/usr/lib/sysusers.d/safetyd.conf
                      --file ${SAFETYD_ROOT}/systemd/safetyd.tmpfiles:/usr/lib/tmpfiles.d/safetyd.conf

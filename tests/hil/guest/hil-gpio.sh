@@ -35,6 +35,13 @@ fresh_start() {
   cp "$PRISTINE" "$CONF" || fail "cannot restore the HIL config"
   if [ -n "${2:-}" ]; then gpio_config; fi
   if [ -n "${3:-}" ]; then sed -i "s/^scenario = .*/scenario = \"$3\"/" "$CONF"; fi
+  # The commissioning reference of the empty workspace (hil-safetyd.sh record_reference), when a row asks for it.
+  if [ -n "${HIL_REFERENCE:-}" ]; then
+    safety-eval reference --config "$CONF" --frames 60 --out /etc/safetyd/hil_ref.bin || fail "safety-eval reference failed"
+    sed -i '/^\[perception\]$/a reference_file = "hil_ref.bin"' "$CONF"
+    grep -q '^reference_file = "hil_ref.bin"$' "$CONF" || fail "config edit did not apply"
+    say "commissioning reference of the empty workspace recorded: /etc/safetyd/hil_ref.bin"
+  fi
   id -nG root | grep -qw safetyd-operators || usermod -aG safetyd-operators root || fail "cannot make root an operator"
   out="$(safetyd --check-config "$CONF")" || { echo "$out"; fail "safetyd --check-config failed"; }
   c64="$(echo "$out" | awk '$1 == "checksum" && $2 == "fnv1a64" { print $3 }')"
@@ -265,7 +272,9 @@ gpio_reset_line() {
 # poll, the arm accepts no RUN/SLOW and never runs, and presses on the reset line (1 s, inside the valid window)
 # are refused; at least one refusal names the person ("someone is in the protective field"), and the daemon reports
 # the person. No press may be accepted while they are there.
+# With --no-reference: safetyd-hil.toml as it is, no commissioning reference.
 scenario_present_at_start() {
+  if [ "${1:-}" != --no-reference ]; then HIL_REFERENCE=1; else say "no commissioning reference"; fi
   gpio_chip
   src=/usr/share/hil/scenarios/present_at_start.toml; sc=/etc/safetyd/hil_s_present_at_start.toml
   [ "$(hil-scene shift "$src")" = 0 ] || fail "$src: nobody present at the start?"

@@ -594,11 +594,21 @@ tl_mono() { awk -v c="$(head -n 1 "$TL" | jnum clock_s)" -v t="$(jnum t)" 'BEGIN
 # The file's own duration (the rewrite keeps it in a comment).
 scene_duration() { sed -n 's/^duration_s = .*# HIL: \([0-9.]*\) + .*/\1/p' "/etc/safetyd/hil_s_$1.toml"; }
 
+# The commissioning reference of the empty workspace for the scene robot.toml names (safety-eval reference: the
+# scene without its people and faults, 60 frames, as tools/run-demo.sh records one), named in [perception]. A
+# background model that starts from the first frame learns a person standing there as background: a cell that may
+# start with someone in it needs the reference (docs/performance.md). $1: the reference file (in /etc/safetyd).
+record_reference() {
+  safety-eval reference --config "$CONF" --frames 60 --out "/etc/safetyd/$1" || fail "safety-eval reference failed"
+  sed -i "/^\[perception\]\$/a reference_file = \"$1\"" "$CONF"
+  grep -q "^reference_file = \"$1\"\$" "$CONF" || fail "config edit did not apply"
+}
+# scenario_replay NAME [--no-reference]
 scenario_replay() {
   name="$1"
   scenario_prepare "$name"
   T=/tmp/truth.$name
-  if [ "$SD" = 0 ] && grep -q '^person ' "$T"; then scenario_present "$name"
+  if [ "$SD" = 0 ] && grep -q '^person ' "$T"; then scenario_present "$name" "${2:-}"
   elif grep -qE '^(person|fault) ' "$T"; then scenario_events "$name"
   else scenario_empty "$name"; fi
 }
@@ -687,8 +697,18 @@ scenario_empty() {
 # the field, must never command RUN or SLOW while they are there. Watched for the file's duration + 10 s of scene
 # time, with an operator's reset every 2 s (so a field wrongly judged clear would be released and shown); at least
 # one reset must be refused with "someone is in the protective field", and the daemon must have reported the person.
+# With --no-reference the daemon runs as safetyd-hil.toml has it, without a commissioning reference.
 scenario_present() {
   name="$1"
+  if [ "${2:-}" != --no-reference ]; then
+    # The reference belongs to this scene only: later rows must not inherit it.
+    trap 'sed -i "/^reference_file = \"hil_ref.bin\"\$/d" "$CONF"' EXIT
+    sed -i "s/^scenario = .*/scenario = \"hil_s_$name.toml\"/" "$CONF"
+    record_reference hil_ref.bin
+    say "commissioning reference of the empty workspace recorded: /etc/safetyd/hil_ref.bin"
+  else
+    say "no commissioning reference (safetyd-hil.toml as it is)"
+  fi
   use_scene "hil_s_$name.toml"
   m="$RESTART_MARK"
   hil-until 30 sh -c "journalctl -u $U _PID=\$(systemctl show -p MainPID --value $U) --no-pager | grep -q 'scene clock origin'" ||
