@@ -685,7 +685,7 @@ scenario_empty() {
   say "arm RUNNING; watching ${dur} s (the file's duration)"
   sleep "$dur" &
   reset_while $! || true
-  tl_since "$r" | grep '"event":"command"' | head -n 10
+  tl_since "$r" | grep '"event":"command"' | sed -n 1,10p
   stops="$(tl_since "$r" | grep '"event":"command"' | grep -vc '"cmd":"RUN"')"
   say "over ${dur} s after the first RUN: $stops other command(s) accepted; arm now $(arm_state_now)"
   ! tl_since "$r" | grep -qE '"event":"command","cmd":"(STOP|SLOW)".*"cause":2,' ||
@@ -726,7 +726,7 @@ scenario_present() {
     if tl_since "$m" | grep -qE '"event":"command","cmd":"(RUN|SLOW)"'; then break; fi
     sleep 2
   done
-  tl_since "$m" | grep '"event":"command"' | head -n 5
+  tl_since "$m" | grep '"event":"command"' | sed -n 1,5p
   say "until scene time $dur + 10 s: $n polls, the person reported in $seen, resets refused (person in the field) $refused; daemon $(prop StatusText); arm $(arm_state_now)"
   ! tl_since "$m" | grep -qE '"event":"command","cmd":"(RUN|SLOW)"' ||
     fail "the arm was commanded to move with the person in the field: $(tl_since "$m" | grep -m1 -E '"cmd":"(RUN|SLOW)"')"
