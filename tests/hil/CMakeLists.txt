@@ -134,7 +134,8 @@ if(_hil_safetyd AND _hil_armsim AND _hil_safetyctl)
   # The fault matrix shares one boot: about 25-30 min of guest time on this loaded 2-core host (docs/hil.md: the rows
   # before the fault matrix about 300 s, the registered fault and GPIO rows 1330-1485 s with their retries). Twice
   # that (rounded up) for a slower CI host: 3600 s for QEMU; ctest's limit adds a fresh machine's image build (~5 min).
-  set_tests_properties(hil.daemon.boot PROPERTIES TIMEOUT 4000 ENVIRONMENT SAFETYD_HIL_BOOT_TIMEOUT=3600)
+  # The scenario replays add about 620-650 s (session 6, sum of their row times): twice that, 1300 s more on both.
+  set_tests_properties(hil.daemon.boot PROPERTIES TIMEOUT 5300 ENVIRONMENT SAFETYD_HIL_BOOT_TIMEOUT=4900)
 endif()
 
 # The judge itself: a failing check, a forged RESULT line followed by a kernel crash, and a hung guest must each

@@ -703,6 +703,7 @@ scenario_present() {
   if [ "${2:-}" != --no-reference ]; then
     # The reference belongs to this scene only: later rows must not inherit it.
     trap 'sed -i "/^reference_file = \"hil_ref.bin\"\$/d" "$CONF"' EXIT
+    trap 'exit 143' TERM  # the row's time limit: the EXIT trap still cleans up
     sed -i "s/^scenario = .*/scenario = \"hil_s_$name.toml\"/" "$CONF"
     record_reference hil_ref.bin
     say "commissioning reference of the empty workspace recorded: /etc/safetyd/hil_ref.bin"
