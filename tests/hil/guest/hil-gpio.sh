@@ -285,6 +285,7 @@ scenario_present_at_start() {
   pid="$(daemon_pid)"; m="$(tl_mark)"
   origin="$(journalctl -u "$U" _PID="$pid" --no-pager | sed -n 's/.*scene clock origin at monotonic \([0-9.]*\) s.*/\1/p' | tail -n 1)"
   [ -n "$origin" ] || fail "no scene clock origin in the daemon's start-up line"
+  say "daemon: $(journalctl -u "$U" _PID="$pid" --no-pager | grep -o 'no commissioning reference[^;]*\|commissioning reference [^;]*' | head -n 1)"
   dur="$(sed -n 's/^duration_s = .*# HIL: \([0-9.]*\) + .*/\1/p' "$sc")"
   end="$(awk -v o="$origin" -v d="$dur" 'BEGIN { print int(o + d + 10) + 1 }')"
   n=0; seen=0; presses=0

@@ -715,6 +715,8 @@ scenario_present() {
   hil-until 30 sh -c "journalctl -u $U _PID=\$(systemctl show -p MainPID --value $U) --no-pager | grep -q 'scene clock origin'" ||
     fail "no scene clock origin"
   origin="$(scene_origin)"
+  # What the daemon itself says it started from (its start-up line), not what the row meant to give it.
+  say "daemon: $(journalctl -u "$U" _PID="$(main_pid)" --no-pager | grep -o 'no commissioning reference[^;]*\|commissioning reference [^;]*' | head -n 1)"
   dur="$(scene_duration "$name")"
   end="$(awk -v o="$origin" -v d="$dur" 'BEGIN { print int(o + d + 10) + 1 }')"
   seen=0; refused=0; n=0
