@@ -671,9 +671,9 @@ scenario_events() {
 }
 
 # Nobody in the room: the daemon reaches RUN and the arm runs; for the file's whole duration of scene time after the
-# first RUN every command the arm accepted is listed. A protective STOP or SLOW (cause 2, nobody there) is a false
-# stop and fails the row; a TCG-latched fault (deadline-missed, camera-timeout) is reset as an operator would, and
-# said, as elsewhere.
+# first RUN every command the arm accepted is listed. A stop for a person (warning or protective field) or for a
+# camera fault the file does not have is a false stop and fails the row; a TCG-latched fault (deadline-missed,
+# camera-timeout) is reset as an operator would, and said, as elsewhere.
 scenario_empty() {
   name="$1"
   use_scene "hil_s_$name.toml"
@@ -688,8 +688,10 @@ scenario_empty() {
   tl_since "$r" | grep '"event":"command"' | sed -n 1,10p
   stops="$(tl_since "$r" | grep '"event":"command"' | grep -vc '"cmd":"RUN"')"
   say "over ${dur} s after the first RUN: $stops other command(s) accepted; arm now $(arm_state_now)"
-  ! tl_since "$r" | grep -qE '"event":"command","cmd":"(STOP|SLOW)".*"cause":2,' ||
-    fail "false protective stop in the empty room: $(tl_since "$r" | grep -m1 -E '"cause":2,')"
+  # A person (warning 1, protective 2) or a camera fault the file does not have (frozen 0x1002, covered 0x1003)
+  # is a false stop; others (deadline-missed, camera-timeout under TCG load) are listed above.
+  ! tl_since "$r" | grep -qE '"event":"command","cmd":"(STOP|SLOW|FAULT)".*"cause":(1|2|4098|4099),' ||
+    fail "false stop in the empty room: $(tl_since "$r" | grep -m1 -E '"cause":(1|2|4098|4099),')"
   [ "$(arm_state_now)" = RUNNING ] || say "the arm is $(arm_state_now) at the end (the commands above say why)"
 }
 
