@@ -24,7 +24,7 @@ target_link_options(hil_probe PRIVATE -static)
 # -Wnull-dereference false positives that -O1 does not.
 #   safetyd_hil_guest_program(VAR TARGET): VAR = path of TARGET's guest build ("" if TARGET does not exist).
 set(_hil_guest_targets "")
-foreach(_t safetyd safety-armsim safetyctl)
+foreach(_t safetyd safety-armsim safetyctl safety-eval)
   if(TARGET ${_t})
     list(APPEND _hil_guest_targets ${_t})
   endif()
@@ -93,8 +93,24 @@ safetyd_hil_checks(systemd ${CMAKE_CURRENT_SOURCE_DIR}/checks/systemd.checks
 safetyd_hil_guest_program(_hil_safetyd safetyd)
 safetyd_hil_guest_program(_hil_armsim safety-armsim)
 safetyd_hil_guest_program(_hil_safetyctl safetyctl)
+# safety-eval records the commissioning reference (the empty workspace) for the scenario replays with someone
+# present from the start, as an installer does (docs/performance.md, "Commissioning reference in the daemon").
+# (Without it those rows fail in the guest: "safety-eval: not found".)
+safetyd_hil_guest_program(_hil_eval safety-eval)
+set(_hil_eval_arg "")
+if(_hil_eval)
+  set(_hil_eval_arg --bin ${_hil_eval}:/usr/bin/safety-eval)
+endif()
 if(_hil_safetyd AND _hil_armsim AND _hil_safetyctl)
   set(_g ${CMAKE_CURRENT_SOURCE_DIR}/guest/etc)
+  # The scenario replays (hil.daemon.scenario_*) replay these files exactly as the repository has them; hil-scene
+  # rewrites only their timing and the guest's lens in the guest (docs/hil.md, "Scenario replays").
+  file(GLOB _hil_scenarios CONFIGURE_DEPENDS ${SAFETYD_ROOT}/config/scenarios/*.toml)
+  set(_hil_scenario_args "")
+  foreach(_s ${_hil_scenarios})
+    get_filename_component(_sn ${_s} NAME)
+    list(APPEND _hil_scenario_args --file ${_s}:/usr/share/hil/scenarios/${_sn})
+  endforeach()
   safetyd_hil_checks(daemon ${CMAKE_CURRENT_SOURCE_DIR}/checks/daemon.checks
                      bash ${CMAKE_CURRENT_SOURCE_DIR}/run-systemd.sh @OUT@ ${CMAKE_CURRENT_SOURCE_DIR}/checks/daemon.checks
                      # OpenCV's Debian build brings ~250 shared libraries (~300 MB) into the RAM root.
@@ -106,17 +122,20 @@ if(_hil_safetyd AND _hil_armsim AND _hil_safetyctl)
                      --bin ${_hil_safetyd}:/usr/bin/safetyd
                      --bin ${_hil_armsim}:/usr/bin/safety-armsim
                      --bin ${_hil_safetyctl}:/usr/bin/safetyctl
+                     ${_hil_eval_arg}
                      --file ${SAFETYD_ROOT}/systemd/safetyd.service:/usr/lib/systemd/system/safetyd.service
                      --file ${SAFETYD_ROOT}/systemd/safetyd.sysusers:/usr/lib/sysusers.d/safetyd.conf
                      --file ${SAFETYD_ROOT}/systemd/safetyd.tmpfiles:/usr/lib/tmpfiles.d/safetyd.conf
                      --file ${_g}/safetyd-hil.toml:/etc/safetyd/robot.toml
                      # Pristine copy: the rows of hil-gpio.sh start from it (earlier rows edit robot.toml).
                      --file ${_g}/safetyd-hil.toml:/usr/share/hil/safetyd-hil.toml
-                     --file ${_g}/hil_walk_in_stop.toml:/etc/safetyd/hil_walk_in_stop.toml)
+                     --file ${_g}/hil_walk_in_stop.toml:/etc/safetyd/hil_walk_in_stop.toml
+                     ${_hil_scenario_args})
   # The fault matrix shares one boot: about 25-30 min of guest time on this loaded 2-core host (docs/hil.md: the rows
   # before the fault matrix about 300 s, the registered fault and GPIO rows 1330-1485 s with their retries). Twice
   # that (rounded up) for a slower CI host: 3600 s for QEMU; ctest's limit adds a fresh machine's image build (~5 min).
-  set_tests_properties(hil.daemon.boot PROPERTIES TIMEOUT 4000 ENVIRONMENT SAFETYD_HIL_BOOT_TIMEOUT=3600)
+  # The scenario replays add about 620-650 s (session 6, sum of their row times): twice that, 1300 s more on both.
+  set_tests_properties(hil.daemon.boot PROPERTIES TIMEOUT 5300 ENVIRONMENT SAFETYD_HIL_BOOT_TIMEOUT=4900)
 endif()
 
 # The judge itself: a failing check, a forged RESULT line followed by a kernel crash, and a hung guest must each
