@@ -104,6 +104,9 @@ hil_merged_usr_skeleton() {
 # Boots KERNEL_DIR with INITRD under QEMU/TCG and judges the run. The serial console goes to LOG. Passes only when
 # the guest ended QEMU through isa-debug-exit with 0 (status (0<<1)|1 = 1) AND the log holds "RESULT: PASS".
 # Writes the verdict (pass, guest-fail, timeout, no-exit-port, no-result-line, qemu-status-N) to LOG's .verdict.
+# no_timer_check: under TCG on a loaded host the kernel's IO-APIC timer test can miss its ticks and panic ("IO-APIC +
+# timer doesn't work", seen once in session 6 at 0.05 s); the parameter skips that test (kernel-parameters.txt), as
+# is usual for virtual machines, whose timer is the emulator's.
 #   hil_boot KERNEL_DIR INITRD LOG MEM_MB TIMEOUT_S RDINIT [EXTRA_APPEND]
 hil_boot() {
   local kdir="$1" initrd="$2" log="$3" mem="$4" limit="$5" rdinit="$6" extra="${7:-}"
@@ -113,7 +116,7 @@ hil_boot() {
   t0=$(date +%s.%N)
   timeout --kill-after=10 "${limit}" qemu-system-x86_64 -accel tcg -cpu max -smp "${HIL_SMP:-1}" -m "${mem}" \
     -kernel "${kernel}" -initrd "${initrd}" \
-    -append "console=ttyS0 panic=-1 rdinit=${rdinit} quiet ${extra}" \
+    -append "console=ttyS0 panic=-1 no_timer_check rdinit=${rdinit} quiet ${extra}" \
     -nographic -no-reboot -nic none -device isa-debug-exit,iobase=0xf4,iosize=0x04 \
     </dev/null >"${log}" 2>&1 || rc=$?
   t1=$(date +%s.%N)
