@@ -880,13 +880,8 @@ namespace {
 // The stereo file read by the strict calibration reader (config/strict_yaml.hpp), never by cv::FileStorage:
 // a calibration is untrusted text (docs/reliability.md). `name` names the source in messages.
 Expected<StereoCalibration, ConfigError> parse_stereo_impl(std::string_view text, const std::string& name) {
-  const auto first = text.find_first_not_of(" \t\r\n");
-  if (first != std::string_view::npos && (text[first] == '<' || text[first] == '{'))
-    return unexpected(make_error(name, 0, ConfigErrc::kSyntax, "",
-                                 "only YAML stereo calibration files are read (this looks like XML or JSON; OpenCV's "
-                                 "parser is not given untrusted text, docs/reliability.md)"));
-  auto doc = parse_strict_yaml(text);
-  if (!doc) return unexpected(make_error(name, doc.error().line, ConfigErrc::kSyntax, "", doc.error().message));
+  auto doc = parse_calibration_document(text, name, "YAML stereo calibration");
+  if (!doc) return unexpected(doc.error());
   const YamlNode& root = *doc;
   static constexpr std::string_view kKeys[] = {"format", "version", "camera_0", "camera_1", "R",
                                                "T",      "baseline_m", "rms_px", "T_robot_camera0"};
@@ -959,14 +954,9 @@ Expected<StereoCalibration, ConfigError> parse_stereo_impl(std::string_view text
 }  // namespace
 
 Expected<StereoCalibration, ConfigError> load_stereo_yaml(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return unexpected(make_error(path, 0, ConfigErrc::kFileUnreadable, "", "cannot open file"));
-  // At most one byte past the reader's limit: a huge file is refused without reading it all.
-  std::string text(YamlLimits{}.max_bytes + 1, '\0');
-  in.read(text.data(), static_cast<std::streamsize>(text.size()));
-  text.resize(static_cast<std::size_t>(in.gcount()));
-  if (in.bad()) return unexpected(make_error(path, 0, ConfigErrc::kFileUnreadable, "", "read error"));
-  return parse_stereo_impl(text, path);
+  auto text = read_calibration_text(path);
+  if (!text) return unexpected(text.error());
+  return parse_stereo_impl(*text, path);
 }
 
 Expected<StereoCalibration, ConfigError> parse_stereo_yaml(const std::string& text, const std::string& name) {

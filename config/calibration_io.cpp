@@ -209,27 +209,54 @@ Expected<LoadedCamera, ConfigError> load_impl(const YamlNode& root, const std::s
 
 }  // namespace
 
+namespace {
+template <class T>
+Expected<T, ConfigError> with_key_prefix(Expected<T, ConfigError> r, const std::string& prefix) {
+  if (r || prefix.empty()) return r;
+  ConfigError e = r.error();
+  e.key = prefix + e.key;
+  return unexpected(std::move(e));
+}
+}  // namespace
+
 Expected<cv::Mat, ConfigError> read_yaml_matrix(const YamlNode& parent, const char* key, int rows, int cols,
                                                 bool allow_transpose, const std::string& path,
                                                 const std::string& prefix) {
-  auto r = matrix_impl(parent, key, rows, cols, allow_transpose, path);
-  if (!r && !prefix.empty()) {
-    ConfigError e = r.error();
-    e.key = prefix + e.key;
-    return unexpected(std::move(e));
-  }
-  return r;
+  return with_key_prefix(matrix_impl(parent, key, rows, cols, allow_transpose, path), prefix);
 }
 
 Expected<LoadedCamera, ConfigError> camera_from_yaml(const YamlNode& node, const std::string& path,
                                                      PoseRequirement pose, const std::string& prefix) {
-  auto r = load_impl(node, path, pose);
-  if (!r && !prefix.empty()) {
-    ConfigError e = r.error();
-    e.key = prefix + e.key;
+  return with_key_prefix(load_impl(node, path, pose), prefix);
+}
+
+Expected<std::string, ConfigError> read_calibration_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return unexpected(make_error(path, ConfigErrc::kFileUnreadable, "", "cannot open file"));
+  // Read at most one byte past the reader's limit: a huge file is refused without reading it all.
+  const std::size_t limit = YamlLimits{}.max_bytes;
+  std::string text(limit + 1, '\0');
+  in.read(text.data(), static_cast<std::streamsize>(text.size()));
+  text.resize(static_cast<std::size_t>(in.gcount()));
+  if (in.bad()) return unexpected(make_error(path, ConfigErrc::kFileUnreadable, "", "read error"));
+  return text;
+}
+
+Expected<YamlNode, ConfigError> parse_calibration_document(std::string_view text, const std::string& name,
+                                                           const char* what) {
+  const auto first = text.find_first_not_of(" \t\r\n");
+  if (first != std::string_view::npos && (text[first] == '<' || text[first] == '{'))
+    return unexpected(make_error(name, ConfigErrc::kSyntax, "",
+                                 std::string("only ") + what +
+                                     " files are read (this looks like XML or JSON; OpenCV's parser is not given "
+                                     "untrusted text, docs/reliability.md)"));
+  auto doc = parse_strict_yaml(text);
+  if (!doc) {
+    ConfigError e = make_error(name, ConfigErrc::kSyntax, "", doc.error().message);
+    e.line = doc.error().line;
     return unexpected(std::move(e));
   }
-  return r;
+  return std::move(*doc);
 }
 
 bool is_rigid_transform(const Eigen::Matrix4d& m, double tolerance) {
@@ -262,32 +289,17 @@ const char* filestorage_text_problem(std::string_view text) noexcept {
 namespace {
 
 Expected<LoadedCamera, ConfigError> parse_text(std::string_view text, const std::string& name, PoseRequirement pose) {
-  const auto first = text.find_first_not_of(" \t\r\n");
-  if (first != std::string_view::npos && (text[first] == '<' || text[first] == '{'))
-    return unexpected(make_error(name, ConfigErrc::kSyntax, "",
-                                 "only OpenCV YAML calibration files are read (this looks like XML or JSON; OpenCV's "
-                                 "parser is not given untrusted text, docs/reliability.md)"));
-  auto doc = parse_strict_yaml(text);
-  if (!doc) {
-    ConfigError e = make_error(name, ConfigErrc::kSyntax, "", doc.error().message);
-    e.line = doc.error().line;
-    return unexpected(std::move(e));
-  }
+  auto doc = parse_calibration_document(text, name, "OpenCV YAML calibration");
+  if (!doc) return unexpected(doc.error());
   return load_impl(*doc, name, pose);
 }
 
 }  // namespace
 
 Expected<LoadedCamera, ConfigError> load_camera_yaml(const std::string& path, PoseRequirement pose) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return unexpected(make_error(path, ConfigErrc::kFileUnreadable, "", "cannot open file"));
-  // Read at most one byte past the reader's limit: a huge file is refused without reading it all.
-  const std::size_t limit = YamlLimits{}.max_bytes;
-  std::string text(limit + 1, '\0');
-  in.read(text.data(), static_cast<std::streamsize>(text.size()));
-  text.resize(static_cast<std::size_t>(in.gcount()));
-  if (in.bad()) return unexpected(make_error(path, ConfigErrc::kFileUnreadable, "", "read error"));
-  return parse_text(text, path, pose);
+  auto text = read_calibration_text(path);
+  if (!text) return unexpected(text.error());
+  return parse_text(*text, path, pose);
 }
 
 Expected<LoadedCamera, ConfigError> parse_camera_yaml(const std::string& text, const std::string& name,

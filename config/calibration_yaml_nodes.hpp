@@ -5,6 +5,7 @@
 #pragma once
 
 #include <string>
+#include <string_view>
 
 #include <opencv2/core/mat.hpp>
 
@@ -24,5 +25,14 @@ namespace safetyd::config {
 // with `prefix` (e.g. "camera_0.").
 [[nodiscard]] Expected<LoadedCamera, ConfigError> camera_from_yaml(const YamlNode& node, const std::string& path,
                                                                    PoseRequirement pose, const std::string& prefix = "");
+
+// A calibration file's text, at most one byte past the strict reader's size limit (a huge file is refused by the
+// reader without being read whole).
+[[nodiscard]] Expected<std::string, ConfigError> read_calibration_text(const std::string& path);
+
+// The root of a calibration document read by the strict reader; XML or JSON text is refused ("only <what> files
+// are read") without being handed to any parser.
+[[nodiscard]] Expected<YamlNode, ConfigError> parse_calibration_document(std::string_view text, const std::string& name,
+                                                                         const char* what);
 
 }  // namespace safetyd::config

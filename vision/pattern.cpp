@@ -84,6 +84,23 @@ Expected<PatternView, PatternError> PatternExtractor::view_for(const cv::Point2f
   return v;
 }
 
+namespace {
+// Bilinear grey level (mean of the channels) of a CV_8UC3 image at (u, v), inside the image.
+float grey_bilinear(const cv::Mat& img, float u, float v) noexcept {
+  const int w = img.cols, h = img.rows;
+  const int x0 = std::min(static_cast<int>(u), std::max(w - 2, 0));
+  const int y0 = std::min(static_cast<int>(v), std::max(h - 2, 0));
+  const float fx = u - static_cast<float>(x0), fy = v - static_cast<float>(y0);
+  const std::uint8_t* r0 = img.ptr<std::uint8_t>(y0) + 3 * x0;
+  const std::uint8_t* r1 = img.ptr<std::uint8_t>(std::min(y0 + 1, h - 1)) + 3 * x0;
+  const int s00 = r0[0] + r0[1] + r0[2], s01 = r0[3] + r0[4] + r0[5];
+  const int s10 = r1[0] + r1[1] + r1[2], s11 = r1[3] + r1[4] + r1[5];
+  const float top = static_cast<float>(s00) + fx * static_cast<float>(s01 - s00);
+  const float bot = static_cast<float>(s10) + fx * static_cast<float>(s11 - s10);
+  return (top + fy * (bot - top)) / 3.f;
+}
+}  // namespace
+
 int PatternExtractor::sample_ray(const cv::Mat& bgr, const Eigen::Vector3f& ray, float* u_out,
                                  float* v_out) const noexcept {
   const auto& p = camf_.params();
@@ -100,18 +117,9 @@ int PatternExtractor::sample_ray(const cv::Mat& bgr, const Eigen::Vector3f& ray,
     v = p.fy * d * ray.y() / rr + p.cy;
   }
   if (!(u >= 0.f && v >= 0.f && u <= static_cast<float>(w - 1) && v <= static_cast<float>(h - 1))) return -1;
-  const int x0 = std::min(static_cast<int>(u), std::max(w - 2, 0));
-  const int y0 = std::min(static_cast<int>(v), std::max(h - 2, 0));
-  const float fx = u - static_cast<float>(x0), fy = v - static_cast<float>(y0);
-  const std::uint8_t* r0 = bgr.ptr<std::uint8_t>(y0) + 3 * x0;
-  const std::uint8_t* r1 = bgr.ptr<std::uint8_t>(std::min(y0 + 1, h - 1)) + 3 * x0;
-  const int s00 = r0[0] + r0[1] + r0[2], s01 = r0[3] + r0[4] + r0[5];
-  const int s10 = r1[0] + r1[1] + r1[2], s11 = r1[3] + r1[4] + r1[5];
-  const float top = static_cast<float>(s00) + fx * static_cast<float>(s01 - s00);
-  const float bot = static_cast<float>(s10) + fx * static_cast<float>(s11 - s10);
   if (u_out != nullptr) *u_out = u;
   if (v_out != nullptr) *v_out = v;
-  return static_cast<int>(std::clamp((top + fy * (bot - top)) / 3.f + 0.5f, 0.f, 255.f));
+  return static_cast<int>(std::clamp(grey_bilinear(bgr, u, v) + 0.5f, 0.f, 255.f));
 }
 
 void PatternExtractor::sample(const cv::Mat& bgr, const cv::Mat1b& mask, const PatternView& view,
@@ -194,20 +202,6 @@ float PatternExtractor::match_nearby(const cv::Mat& bgr, const Pattern& ref, int
 
 namespace {
 bool any_fg(const Pattern& p) noexcept;
-// Bilinear grey level (mean of the channels) of a CV_8UC3 image at (u, v), inside the image.
-float grey_bilinear(const cv::Mat& img, float u, float v) noexcept {
-  const int w = img.cols, h = img.rows;
-  const int x0 = std::min(static_cast<int>(u), std::max(w - 2, 0));
-  const int y0 = std::min(static_cast<int>(v), std::max(h - 2, 0));
-  const float fx = u - static_cast<float>(x0), fy = v - static_cast<float>(y0);
-  const std::uint8_t* r0 = img.ptr<std::uint8_t>(y0) + 3 * x0;
-  const std::uint8_t* r1 = img.ptr<std::uint8_t>(std::min(y0 + 1, h - 1)) + 3 * x0;
-  const int s00 = r0[0] + r0[1] + r0[2], s01 = r0[3] + r0[4] + r0[5];
-  const int s10 = r1[0] + r1[1] + r1[2], s11 = r1[3] + r1[4] + r1[5];
-  const float top = static_cast<float>(s00) + fx * static_cast<float>(s01 - s00);
-  const float bot = static_cast<float>(s10) + fx * static_cast<float>(s11 - s10);
-  return (top + fy * (bot - top)) / 3.f;
-}
 }  // namespace
 
 float PatternExtractor::background_share(const cv::Mat& bgr, const cv::Mat& mean, const cv::Mat& threshold,
