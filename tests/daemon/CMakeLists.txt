@@ -28,4 +28,10 @@ safetyd_add_gtest(decision_log_replay_test integration SOURCES decision_log_repl
 add_test(NAME daemon.soak_short
          COMMAND bash ${SAFETYD_ROOT}/tools/soak.sh --ci --seconds 60 --seed 7 --size 160x120 --build ${CMAKE_BINARY_DIR}
                  --work ${CMAKE_BINARY_DIR}/soak-short)
-set_tests_properties(daemon.soak_short PROPERTIES LABELS integration RUN_SERIAL TRUE TIMEOUT 900)
+# ASan keeps freed memory in quarantine (256 MB by default) to catch use after free, so under the dev preset every
+# transient allocation (each incident clip written: +30-36 MB at 160x120, measured) adds to RSS until the quarantine is
+# full: the RSS check then measured the quarantine, not a leak (CI, session 8: failed once; locally 1 of 2 runs).
+# A 16 MB quarantine still catches recent use after free; LeakSanitizer checks leaks at exit. Ignored by the
+# release build.
+set_tests_properties(daemon.soak_short PROPERTIES LABELS integration RUN_SERIAL TRUE TIMEOUT 900
+                     ENVIRONMENT "ASAN_OPTIONS=quarantine_size_mb=16")

@@ -381,7 +381,9 @@ TEST(ArmSim, WithoutHardwiredPowerTheArmStopsWhateverTheBusSays) {
 class FakeGpioSim : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = std::filesystem::path(::testing::TempDir()) / "armsim_gpio_sim";
+    // One folder per process: ctest -j runs this fixture's tests side by side (seen: one's SetUp removed the
+    // folder under the other).
+    dir_ = std::filesystem::path(::testing::TempDir()) / ("armsim_gpio_sim_" + std::to_string(::getpid()));
     std::filesystem::remove_all(dir_);
     for (int i = 0; i < 7; ++i) {
       std::filesystem::create_directories(dir_ / ("sim_gpio" + std::to_string(i)));
@@ -390,6 +392,10 @@ class FakeGpioSim : public ::testing::Test {
     }
     config_.chip_dir = dir_.string();
     config_.feedback_full_speed = 6;
+  }
+  void TearDown() override {
+    std::error_code ec;
+    std::filesystem::remove_all(dir_, ec);
   }
   void set_value(unsigned offset, bool v) {
     std::ofstream(dir_ / ("sim_gpio" + std::to_string(offset)) / "value") << (v ? "1\n" : "0\n");
