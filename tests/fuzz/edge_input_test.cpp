@@ -96,6 +96,46 @@ TEST(EdgeCameraFrame, ReplayRefusesGarbageTruncatedAndResizedFiles) {
   std::filesystem::remove_all(dir);
 }
 
+// Found by fuzz_camera_frame (session 8): a file with the DICOM magic "DICM" at byte 128 reached OpenCV's DICOM
+// decoder (GDCM), whose failed assert aborted the process. The replay source now decodes only PNG, JPEG, BMP and
+// PNM files, told by their first bytes; everything else is refused before OpenCV sees it. The fuzz input is in
+// corpus/fuzz_camera_frame/regression_dicom_gdcm_assert.
+TEST(EdgeCameraFrame, ReplayDecodesOnlyPngJpegBmpAndPnm) {
+  const auto dir = temp_dir("formats");
+  const cv::Mat3b img(24, 32, cv::Vec3b(40, 80, 120));
+  for (const char* ext : {".png", ".jpg", ".bmp", ".ppm"}) {
+    const auto file = dir / (std::string("000000") + ext);
+    ASSERT_TRUE(cv::imwrite(file.string(), img)) << ext;
+    auto src = drv::ImageSequenceSource::open((dir / (std::string("%06d") + ext)).string(), 0, drv::ReplayTiming{});
+    ASSERT_TRUE(src) << ext;
+    drv::CameraFrame f;
+    ASSERT_TRUE((*src)->read(f)) << ext;
+    EXPECT_TRUE(drv::check_frame(f, 32, 24)) << ext;
+  }
+  // The shape of the fuzz finding: 128 bytes of preamble, then "DICM" and a few bytes (DICOM part 10 layout).
+  std::string dicom(128, '\xff');
+  dicom += "DICM";
+  dicom += std::string("\x02\x00\x00\x00UL\x04\x00", 8);
+  { std::ofstream(dir / "000000.dcm", std::ios::binary) << dicom; }
+  EXPECT_EQ(drv::ImageSequenceSource::open((dir / "%06d.dcm").string(), 0, drv::ReplayTiming{}).error(),
+            drv::CameraErrc::kOpenFailed);
+  // A TIFF (a format OpenCV reads, but not one the replay source takes) is refused too.
+  ASSERT_TRUE(cv::imwrite((dir / "000000.tif").string(), img));
+  EXPECT_EQ(drv::ImageSequenceSource::open((dir / "%06d.tif").string(), 0, drv::ReplayTiming{}).error(),
+            drv::CameraErrc::kOpenFailed);
+  // Mid-sequence, a file of another format is a bad frame (the daemon's reaction to that is a fault).
+  ASSERT_TRUE(cv::imwrite((dir / "000001.png").string(), img));
+  { std::ofstream(dir / "000002.png", std::ios::binary) << dicom; }
+  auto seq = drv::ImageSequenceSource::open((dir / "%06d.png").string(), 1, drv::ReplayTiming{});
+  ASSERT_TRUE(seq);
+  drv::CameraFrame f;
+  EXPECT_TRUE((*seq)->read(f));
+  const auto bad = (*seq)->read(f);
+  ASSERT_FALSE(bad);
+  EXPECT_EQ(bad.error(), drv::CameraErrc::kBadFrame);
+  std::filesystem::remove_all(dir);
+}
+
 // ---- arm status: NaN and absurd values --------------------------------------------------------------------
 
 can::ArmStatusMsg healthy_arm() {
