@@ -28,7 +28,7 @@ constexpr unsigned enum_max(ArmState) { return 4; }
 constexpr unsigned enum_max(ResetSource) { return 1; }
 constexpr unsigned enum_max(StepKind) { return 2; }
 constexpr unsigned enum_max(EventKind) { return 6; }
-constexpr unsigned enum_max(ResetRefusal) { return 8; }
+constexpr unsigned enum_max(ResetRefusal) { return 9; }
 constexpr unsigned enum_max(Cause) { return 0xFFFF; }  // carried as is: the monitor decides what a cause means
 
 // ---- archives: one description of every struct (visit below) serves the writer, the reader and the flattener.

@@ -63,6 +63,7 @@ const char* to_string(ResetRefusal r) noexcept {
     case ResetRefusal::kPersonInField: return "someone is in the protective field";
     case ResetRefusal::kEvidenceIncomplete: return "no complete, fresh evidence that the field is clear";
     case ResetRefusal::kMinimumStopTime: return "minimum stop time not over";
+    case ResetRefusal::kModelRebuilding: return "a camera's background model is rebuilding (a person standing still may be unseen)";
   }
   return "invalid refusal";
 }
@@ -251,6 +252,10 @@ StepResult Monitor::step(const MonitorState& prev, const MonitorInputs& in, Mono
       refusal = ResetRefusal::kEvidenceIncomplete;
     else if (occ.protective)
       refusal = ResetRefusal::kPersonInField;
+    else if (in.background_rebuild)
+      // Phase 1 sees motion only: someone who stood still through the fault (a covered lens, a light switch) is
+      // unseen until the model is rebuilt (docs/performance.md, session 9: misses in the second after a cover).
+      refusal = ResetRefusal::kModelRebuilding;
     else if (min_stop_running)
       refusal = ResetRefusal::kMinimumStopTime;
     r.reset.refusal = refusal;
@@ -271,7 +276,8 @@ StepResult Monitor::step(const MonitorState& prev, const MonitorInputs& in, Mono
   }
 
   // Automatic restart: only the interlock, never a fault, and only after the field has been clear long enough.
-  const bool clear_ok = complete && !occ.protective && !s.latched.any();
+  // The clear time does not run while a model rebuilds (phase 1 cannot confirm that nobody stands there).
+  const bool clear_ok = complete && !occ.protective && !s.latched.any() && !in.background_rebuild;
   if (!clear_ok) {
     s.clear_timing = false;
   } else if (!s.clear_timing) {

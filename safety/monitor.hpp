@@ -77,6 +77,7 @@ enum class ResetRefusal : std::uint8_t {
   kPersonInField = 6,   // someone is in the protective field
   kEvidenceIncomplete = 7,  // cannot confirm the field is clear
   kMinimumStopTime = 8,
+  kModelRebuilding = 9,  // a camera's background model is rebuilding: a person standing still may be unseen
 };
 [[nodiscard]] const char* to_string(ResetRefusal r) noexcept;
 

@@ -196,6 +196,44 @@ TEST(MonitorFields, AutomaticRestartAfterTheFieldHasBeenClearForTheConfiguredTim
                  });
 }
 
+// A rebuilding background model (phase 1: frame differencing) does not see a person who stood still through the
+// fault that caused the rebuild (a covered lens, a light switch), so it cannot confirm the field is clear: a reset
+// is refused until the rebuild is over (session 9: people missed in the second after a cover cleared).
+TEST(MonitorReset, RefusedWhileABackgroundModelRebuilds) {
+  Rig rig;
+  bring_to_run(rig);
+  run_table(rig, {
+                     {0, [](Rig& r) { r.internal_fault = true; }, S::kFault, C::kInternalPanic},
+                     {10,
+                      [](Rig& r) {
+                        r.internal_fault = false;
+                        r.rebuild_since = r.now();
+                      },
+                      S::kFault, C::kInternalPanic, 200},
+                     {210, [](Rig& r) { r.press_reset(); }, S::kFault, C::kInternalPanic, {},
+                      refused(ResetRefusal::kModelRebuilding)},
+                     {220, [](Rig& r) { r.rebuild_since.reset(); }, S::kFault, C::kInternalPanic},
+                     {230, [](Rig& r) { r.press_reset(); }, S::kRun, C::kNone, {}, accepted()},
+                 });
+}
+
+// Automatic restart: the clear time does not run while a model rebuilds, and starts again when it is over.
+TEST(MonitorFields, AutomaticRestartWaitsForTheRebuildToEnd) {
+  Rig rig(auto_restart(500ms));
+  bring_to_run(rig);
+  run_table(rig, {
+                     {10, [](Rig& r) { r.person(1, 2.0); }, S::kStop, C::kProtectiveField},
+                     {20,
+                      [](Rig& r) {
+                        r.nobody();
+                        r.rebuild_since = r.now();
+                      },
+                      S::kStop, C::kRestartInterlock, 1000},
+                     {1010, [](Rig& r) { r.rebuild_since.reset(); }, S::kStop, C::kRestartInterlock, 1500},
+                     {1510, nullptr, S::kRun, C::kNone},
+                 });
+}
+
 TEST(MonitorFields, AutomaticRestartNeverClearsAFault) {
   Rig rig(auto_restart(0ms));
   bring_to_run(rig);
