@@ -7,7 +7,7 @@
 #
 #   tools/soak.sh [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR] [--fifo PRIO] [--cpus LIST]
 #                 [--output-cpus LIST] [--nice N] [--scene waiting|visits] [--render-fifo PRIO] [--paced]
-#                 [--speed X]
+#                 [--speed X] [--scene-only] [--scenario FILE]
 #
 # --fifo, --cpus and --output-cpus set daemon.sched_fifo_priority, daemon.cpu_affinity and
 # daemon.output_cpu_affinity (as a deployment does: the daemon's threads on their own cores, above the rest of the
@@ -19,6 +19,9 @@
 # SCHED_FIFO, so that the host's load cannot starve the "cameras" (real ones are not delayed by it).
 # --paced keeps cameras.realtime = true (frames at the scene's fps, wall time = simulated time), as deployed: no
 # thread is CPU-bound, so SCHED_FIFO threads do not meet RT throttling; unpaced (default) is faster than real time.
+# --scenario FILE runs that scenario (its size must match --size) instead of generating one from the seed.
+# --scene-only writes the generated scenario to WORK/soak_scene.toml and exits (no daemon): the perception
+# regression test runs `safety-eval detect` on it.
 # --speed X is paced at X times real time (cameras.sim_time_scale): faster than real time, yet no thread is CPU-bound
 # while the daemon keeps up, and when it does not, frames are dropped as a live camera drops them.
 #
@@ -31,6 +34,8 @@ size=320x240
 build=build/rel
 work=""
 ci=0
+scene_only=0
+scenario_file=""
 fifo=0
 cpus=""
 output_cpus=""
@@ -42,6 +47,8 @@ speed=1
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --ci) ci=1; shift ;;
+    --scene-only) scene_only=1; shift ;;
+    --scenario) scenario_file=$2; shift 2 ;;
     --seconds) seconds=$2; shift 2 ;;
     --seed) seed=$2; shift 2 ;;
     --size) size=$2; shift 2 ;;
@@ -55,7 +62,7 @@ while [[ $# -gt 0 ]]; do
     --render-fifo) render_fifo=$2; shift 2 ;;
     --paced) paced=1; shift ;;
     --speed) speed=$2; paced=1; shift 2 ;;
-    *) echo "usage: $0 [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR] [--fifo PRIO] [--cpus LIST] [--output-cpus LIST] [--nice N] [--scene waiting|visits] [--render-fifo PRIO] [--paced] [--speed X] [--ci]" >&2
+    *) echo "usage: $0 [--seconds S] [--seed N] [--size WxH] [--build DIR] [--work DIR] [--fifo PRIO] [--cpus LIST] [--output-cpus LIST] [--nice N] [--scene waiting|visits] [--render-fifo PRIO] [--paced] [--speed X] [--ci] [--scene-only] [--scenario FILE]" >&2
        exit 2 ;;
   esac
 done
@@ -64,7 +71,7 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 safetyd="$build/daemon/safetyd/safetyd"
 safetyctl="$build/tools/safetyctl/safetyctl"
 evaltool="$build/tools/safety-eval/safety-eval"
-for b in "$safetyd" "$safetyctl" "$evaltool"; do [[ -x "$b" ]] || { echo "soak: $b not built" >&2; exit 2; }; done
+[[ $scene_only -eq 1 ]] || for b in "$safetyd" "$safetyctl" "$evaltool"; do [[ -x "$b" ]] || { echo "soak: $b not built" >&2; exit 2; }; done
 if [[ -z "$work" ]]; then work=$(mktemp -d /tmp/safetyd-soak.XXXXXX); fi
 mkdir -p "$work"
 rm -rf "$work/log" "$work/rss.txt"
@@ -81,6 +88,10 @@ height=${size#*x}
 # k-th eighth of the run (after 10-25 s of empty room), walks to random points 0.3-3.5 m from the base's edge
 # (stays 1-8 s each) and back to random points at the room's edge (2-15 s), and leaves through the wall 10-25 s
 # before the eighth ends: the arm runs in the empty stretches and restarts after each person.
+if [[ -n "$scenario_file" ]]; then
+  cp "$scenario_file" "$work/soak_scene.toml"
+  echo "soak: scenario $work/soak_scene.toml (from $scenario_file)"
+else
 python3 - "$work/soak_scene.toml" "$seconds" "$seed" "$width" "$height" "$scene" <<'PY'
 import math, random, sys
 path, seconds, seed, w, h = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
@@ -161,6 +172,8 @@ for k in range(nf):
 open(path, "w").write("\n".join(out) + "\n")
 print(f"soak: scenario {path}: {visits} visits by 8 people, {nf} camera faults")
 PY
+fi
+[[ $scene_only -eq 0 ]] || exit 0
 
 # The demo configuration, unpaced, manual restart (the operator resets), the decision log on, decisions to stdout
 # (discarded: the stdout channel is the output the cycle drives).

@@ -111,9 +111,13 @@ struct BackgroundParams {
   // than mode 1 they swap. A sample outside both modes seeds a new mode 2 in place of one without background
   // evidence, else it updates mode 1 as the one-mode model does (drift, a third state). Only learnable samples
   // count, never the caller's hard protection (people's tracks, the robot): a person standing still never
-  // becomes a mode. 0 step disables (one Gaussian, the paper's model): the default, because with step 8 the
-  // simulated walk_in_stop's person_frame_recall fell from 1.000 to 0.992 (not yet explained; F rose in every
-  // scenario and on Wallflower, docs/performance.md "Second background mode"). 8 is the measured setting.
+  // becomes a mode. 0 step disables (one Gaussian, the paper's model), the default. Session 8 turned it on (F rose
+  // in the 8 short scenarios and on Wallflower WavingTrees, 0.894 -> 0.970), session 9 turned it off again: in the
+  // soak's generated crowd scenes (8 people waiting at the room's edge, camera faults, 150-300 s) people are lost
+  // into the second mode (person_frame_recall 0.994 -> 0.894 in one scene, one person 1.0 -> 0.645).
+  // docs/performance.md "Second mode off again". Off until it is understood; 8 is the tested experimental value
+  // (safety-eval --second-mode-step). (The missed stop of the 300 s ASan soak that led there happens with 0 too:
+  // docs/safety.md, known hazard.)
   int second_mode_step = 0;
   int second_mode_background = 16;
   int second_mode_cap = 64;

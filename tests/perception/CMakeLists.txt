@@ -14,3 +14,10 @@ if(TARGET safety-eval)
   target_compile_definitions(perception_detect_cdnet_cli_test PRIVATE SAFETY_EVAL_BIN="$<TARGET_FILE:safety-eval>")
   add_dependencies(perception_detect_cdnet_cli_test safety-eval)
 endif()
+# Perception in a crowd, on the soak's generated scene (tests/perception/crowd_recall.sh says why this scene).
+if(TARGET safety-eval)
+  add_test(NAME perception.crowd_recall
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/crowd_recall.sh $<TARGET_FILE:safety-eval>
+                   ${CMAKE_CURRENT_BINARY_DIR}/crowd-recall)
+  set_tests_properties(perception.crowd_recall PROPERTIES LABELS integration TIMEOUT 1200)
+endif()

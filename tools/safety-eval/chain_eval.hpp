@@ -12,6 +12,7 @@
 #include "safety/person_chain.hpp"
 #include "sim/scenario.hpp"
 #include "sim/simulator.hpp"
+#include "subcommands.hpp"
 
 namespace safetyd::eval {
 
@@ -40,8 +41,10 @@ struct ScenarioChain {
 
 // `carve`: ChainConfig::carve_single_camera (off in the product; `safety-eval distance --carve` evaluates it).
 // `nominal_prior`: ChainConfig::nominal_prior (off in the product; `safety-eval distance --nominal-prior`).
+// `second_mode_step` >= 0 overrides BackgroundParams::second_mode_step (`--second-mode-step`, experiments).
 inline Expected<ScenarioChain, std::string> open_scenario_chain(const std::string& path, bool carve = false,
-                                                                bool nominal_prior = false) {
+                                                                bool nominal_prior = false,
+                                                                int second_mode_step = -1) {
   auto spec = config::load_scenario(path);
   if (!spec) return unexpected(spec.error().to_string());
   auto simr = sim::Simulator::create(*spec);
@@ -51,6 +54,7 @@ inline Expected<ScenarioChain, std::string> open_scenario_chain(const std::strin
   safety::ChainConfig cc = chain_config_for(*spec);
   cc.carve_single_camera = carve;
   cc.nominal_prior = nominal_prior;
+  apply_second_mode(cc.perception, second_mode_step);
   auto chainr = safety::PersonChain::create(sc.sim->rig(), cc);
   if (!chainr) return unexpected(std::string("chain: ") + safety::to_string(chainr.error()));
   sc.chain = std::make_unique<safety::PersonChain>(std::move(*chainr));

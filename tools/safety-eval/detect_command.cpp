@@ -7,6 +7,7 @@
 //   --cdnet DIR       CDnet 2014 folder, scored the CDnet way (temporal ROI frames, ROI pixels, 85/170 ignored)
 //   --wallflower DIR  Wallflower protocol: frames 0-247 in, frame 247 scored against its hand segmentation
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <ctime>
 #include <iostream>
@@ -40,7 +41,18 @@ struct DetectOptions {
   int dump_every = 30;    // ... every this many frames
   bool no_reference = false;     // scenario: start without the commissioning reference
   int reference_frames = 30;     // scenario: frames of the empty scene averaged into the reference
+  int second_mode_step = -1;     // BackgroundParams::second_mode_step for experiments; -1 = the product default
+  bool trace_misses = false;     // scenario: each uncovered person-frame on stderr
+  // scenario: perception sees frame f at time origin + (t_f - origin) * time_stretch, as a daemon that runs
+  // time_stretch times slower than an unpaced simulated source stamps its frames (arrival time). 1 = scene time.
+  double time_stretch = 1.0;
 };
+
+vision::PerceptionParams perception_params(const DetectOptions& o) {
+  vision::PerceptionParams params;
+  apply_second_mode(params, o.second_mode_step);
+  return params;
+}
 
 using Clock = std::chrono::steady_clock;
 double ms_since(Clock::time_point t0) {
@@ -203,7 +215,7 @@ int run_scenario(const DetectOptions& o) {
   auto simr = sim::Simulator::create(*spec);
   if (!simr) return fail(o.scenario + ": " + simr.error().message);
   sim::Simulator& sim = *simr;
-  const vision::PerceptionParams params;
+  const vision::PerceptionParams params = perception_params(o);
   std::array<std::unique_ptr<vision::PerceptionPipeline>, 2> pipes;
   for (std::size_t c = 0; c < 2; ++c) {
     auto p = vision::PerceptionPipeline::create(sim.rig().cameras[c].model, params);
@@ -235,15 +247,20 @@ int run_scenario(const DetectOptions& o) {
                                                    {2 * o.robot_margin_px + 1, 2 * o.robot_margin_px + 1});
   cv::Mat1b robot;
   std::vector<TruePerson> people;
+  MonoTime t_origin{};
   for (std::int64_t f = 0; f < n; ++f) {
     sim.render(f, out, truth);
+    if (f == 0) t_origin = truth.timestamp;
+    // Once per frame, in integer nanoseconds: at stretch 1 this is the scene time exactly.
+    const MonoTime t = t_origin + Duration{static_cast<std::int64_t>(std::llround(
+                                      static_cast<double>((truth.timestamp - t_origin).count()) * o.time_stretch))};
     for (std::size_t c = 0; c < 2; ++c) {
       const sim::RenderedCamera& rc = out[c];
       // The robot mask the geometry layer will give: the arm's true pixels with a safety margin.
       cv::compare(rc.labels, sim::kLabelRobot, robot, cv::CMP_EQ);
       if (o.robot_margin_px > 0) cv::dilate(robot, robot, kernel);
       const Stopwatch sw;
-      const auto st = pipes[c]->process(rc.image, truth.timestamp, robot);
+      const auto st = pipes[c]->process(rc.image, t, robot);
       sw.stop(times[c]);
       sw.stop(all_times);
       if (!st) {
@@ -257,7 +274,13 @@ int run_scenario(const DetectOptions& o) {
       people.clear();
       for (std::size_t k = 0; k < truth.people.size(); ++k)
         people.push_back(TruePerson{static_cast<int>(k + 1), truth.people[k].id, truth.people[k].visible_pixels[c]});
+      const std::uint64_t counted = coverage.instances(), covered = coverage.covered();
       coverage.add_frame(static_cast<int>(c), people, rc.person_index, pipes[c]->tracks());
+      const std::uint64_t seen = coverage.instances() - counted, missed = seen - (coverage.covered() - covered);
+      if (o.trace_misses && missed > 0)
+        std::fprintf(stderr, "miss frame %lld camera %zu: %llu of %llu person(s) uncovered, %zu tracks\n",
+                     static_cast<long long>(f), c, static_cast<unsigned long long>(missed),
+                     static_cast<unsigned long long>(seen), pipes[c]->tracks().size());
       cam_coverage[c].add_frame(static_cast<int>(c), people, rc.person_index, pipes[c]->tracks());
       if (o.compare_mog2) score_labels(mog[c].apply(rc.image), rc.labels, pipes[c]->valid_mask(), mog[c].px);
       if (!o.dump_dir.empty() && f % o.dump_every == 0) dump_frame(o.dump_dir, f, c, rc, *pipes[c]);
@@ -322,8 +345,9 @@ int run_scenario(const DetectOptions& o) {
 }
 
 // ----------------------------------------------------------------------------------------------------------
-Expected<vision::PerceptionPipeline, std::string> ordinary_pipeline(int width, int height) {
-  vision::PerceptionParams params;
+Expected<vision::PerceptionPipeline, std::string> ordinary_pipeline(int width, int height,
+                                                                    const DetectOptions& o) {
+  vision::PerceptionParams params = perception_params(o);
   params.pattern.up_in_camera = Eigen::Vector3d(0.0, -1.0, 0.0);  // a camera looking sideways: image up
   auto p = vision::PerceptionPipeline::create(ordinary_camera(width, height), params);
   if (!p) return unexpected(std::string(vision::to_string(p.error())));
@@ -345,7 +369,7 @@ int run_cdnet(const DetectOptions& o) {
     if (frame.empty()) return fail(seq->input_path(n) + ": cannot read");
     if (!pipe) {
       if (seq->roi.size() != frame.size()) return fail(seq->dir + ": ROI.bmp size differs from the frames'");
-      auto p = ordinary_pipeline(frame.cols, frame.rows);
+      auto p = ordinary_pipeline(frame.cols, frame.rows, o);
       if (!p) return fail(p.error());
       pipe = std::make_unique<vision::PerceptionPipeline>(std::move(p).value());
     }
@@ -397,7 +421,7 @@ int run_wallflower(const DetectOptions& o) {
     const cv::Mat frame = cv::imread(seq->frame_path(n), cv::IMREAD_COLOR);
     if (frame.empty()) return fail(seq->frame_path(n) + ": cannot read");
     if (!pipe) {
-      auto p = ordinary_pipeline(frame.cols, frame.rows);
+      auto p = ordinary_pipeline(frame.cols, frame.rows, o);
       if (!p) return fail(p.error());
       pipe = std::make_unique<vision::PerceptionPipeline>(std::move(p).value());
     }
@@ -475,6 +499,12 @@ void register_detect(CLI::App& app, int& exit_code) {
                 "scenario: no commissioning reference (the model starts from the first frame)");
   cmd->add_option("--reference-frames", opts->reference_frames, "scenario: empty-scene frames in the reference")
       ->check(CLI::Range(2, 300));
+  add_second_mode_option(cmd, opts->second_mode_step);
+  cmd->add_option("--time-stretch", opts->time_stretch,
+                  "scenario experiment: perception time runs this many times slower than the scene's (a slow daemon "
+                  "stamping an unpaced source's frames on arrival)")
+      ->check(CLI::Range(1.0, 20.0));
+  cmd->add_flag("--trace-misses", opts->trace_misses, "scenario: each person-frame no track covers, on stderr");
   cmd->callback([opts, &exit_code] {
     if (!opts->scenario.empty()) exit_code = run_scenario(*opts);
     else if (!opts->cdnet.empty()) exit_code = run_cdnet(*opts);

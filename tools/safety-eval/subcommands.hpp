@@ -4,7 +4,20 @@
 
 #include <CLI/CLI.hpp>
 
+#include "vision/perception.hpp"
+
 namespace safetyd::eval {
+
+// Experiments: `--second-mode-step N` on detect, distance and safety. -1 (option not given) keeps the product's
+// BackgroundParams::second_mode_step; 0 turns the second mode off.
+inline void add_second_mode_option(CLI::App* cmd, int& step) {
+  cmd->add_option("--second-mode-step", step,
+                  "experiment: background second-mode evidence step (0 = off; default: the product's)")
+      ->check(CLI::Range(0, 64));
+}
+inline void apply_second_mode(vision::PerceptionParams& params, int step) {
+  if (step >= 0) params.background.second_mode_step = step;
+}
 
 // detect: perception measured against truth (simulator scenarios, CDnet folders, Wallflower) and OpenCV MOG2.
 void register_detect(CLI::App& app, int& exit_code);
