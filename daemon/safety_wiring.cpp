@@ -49,6 +49,7 @@ safety::ChainConfig to_chain_config(const config::DaemonConfig& c) {
   bg.sigma_floor = c.perception.sigma_floor_dn;
   bg.global_change_fraction = c.perception.global_change_fraction;
   bg.build_duration_s = static_cast<double>(c.perception.phase1_frames) / c.cameras.fps;
+  bg.nominal_frame_interval_s = 1.0 / c.cameras.fps;  // a slow host learns per frame no faster than at fps
   k.perception.blobs.min_area_px = c.perception.min_blob_px;
   k.perception.blobs.max_area_px = c.perception.max_blob_px;
   k.perception.tracker.occlusion_timeout_s = static_cast<double>(c.perception.occlusion_time.count()) * 1e-9;

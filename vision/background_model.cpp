@@ -28,7 +28,8 @@ bool BackgroundParams::valid() const noexcept {
          finite_pos(build_time_constant_s) && finite_pos(time_constant_s) && global_change_fraction > 0.0 &&
          global_change_fraction <= 1.0 && min_background_share >= 0.0 && min_background_share <= 1.0 &&
          rebuild_reference_max_mismatch >= 0.0 && rebuild_reference_max_mismatch <= 1.0 &&
-         update_row_stride >= 1 && update_row_stride <= 64 &&
+         update_row_stride >= 1 && update_row_stride <= 64 && std::isfinite(nominal_frame_interval_s) &&
+         nominal_frame_interval_s >= 0.0 && nominal_frame_interval_s <= 10.0 &&
          frame_diff_lag >= 1 && frame_diff_lag <= 30 && flicker_step >= 1 && flicker_step <= 255 &&
          flicker_cap >= flicker_dynamic && flicker_cap <= 255 && flicker_dynamic >= 1 && mature_updates >= 0 &&
          mature_updates <= 255 && second_mode_step >= 0 && second_mode_step <= 255 &&
@@ -814,7 +815,10 @@ Expected<BackgroundStep, BackgroundError> BackgroundModel::process(const cv::Mat
   c.detecting = phase_ == BackgroundPhase::kDetecting;
   c.update = true;
   {
-    const double dt = seconds(t - group_last_update_[group]);
+    double dt = seconds(t - group_last_update_[group]);
+    // At most the nominal interval of the frames since this group's last update (nominal_frame_interval_s).
+    if (p_.nominal_frame_interval_s > 0.0)
+      dt = std::min(dt, p_.nominal_frame_interval_s * static_cast<double>(p_.update_row_stride));
     const double tau = c.detecting ? p_.time_constant_s : p_.build_time_constant_s;
     // Exact exponential forgetting over the time since this row group last learnt; the first samples after a
     // (re)initialisation average cumulatively, so the model is not dominated by its first frame.

@@ -91,6 +91,13 @@ struct BackgroundParams {
   double rebuild_reference_max_mismatch = 0.0;
   // Model rows updated per frame: 1 in update_row_stride (1 = every row every frame). Time constants are kept.
   int update_row_stride = 4;
+  // The camera's nominal frame interval (1 / fps; 0 = unknown). When set, one update learns at most what it would
+  // learn at this interval, however long ago the row group last learnt: a slow host (or a source whose frames
+  // are stamped on arrival, or dropped frames) sees fewer samples per second, and exact time-based forgetting
+  // would give each of them more weight, so a person who stands still would be absorbed in fewer frames than
+  // the tracker needs to hold them (session 10: with perception time running 3x the scene's, person_frame_recall
+  // 0.994 -> 0.916 in the soak's crowd scene). Learning only slows (the safe side: more foreground, more stops).
+  double nominal_frame_interval_s = 0.0;
   // Blinking screens and other multi-modal pixels: a per-pixel counter that the caller raises by flicker_step
   // whenever the pixel's final (cleaned) classification changes (add_toggles) and that falls by 1 every 4th
   // update of its row (about 2 per second with the defaults at 30 fps). At flicker_dynamic or more (three

@@ -46,6 +46,7 @@ TEST(SafetyWiring, ChainConfigCarriesTheRobotAndPerceptionKeys) {
   EXPECT_EQ(k.perception.background.k_sigma, c.perception.k_sigma);
   EXPECT_EQ(k.perception.blobs.min_area_px, c.perception.min_blob_px);
   EXPECT_DOUBLE_EQ(k.perception.background.build_duration_s, c.perception.phase1_frames / c.cameras.fps);
+  EXPECT_DOUBLE_EQ(k.perception.background.nominal_frame_interval_s, 1.0 / c.cameras.fps);
   EXPECT_EQ(k.robot.base.length_m, c.robot.base_length_m);
   EXPECT_EQ(k.robot.arm.T_robot_armbase.translation().z(), c.robot.arm_mount_m[2]);
   EXPECT_EQ(k.robot.arm.radius_m, c.robot.link_radius_m);

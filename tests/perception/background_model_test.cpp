@@ -218,6 +218,43 @@ TEST(BackgroundModel, SelectiveUpdateKeepsAStoppedTarget) {
   }
 }
 
+// A slow host sees fewer frames per second. With the camera's nominal frame interval set, each update learns what
+// it would at that interval, so a change is learnt in the same number of frames whatever their spacing: the mean
+// follows mu_n = x - delta * exp(-n * interval / tau) (exponential forgetting, n updates of every row). Without
+// it (time alone), the same 30 frames one second apart are 30 s of learning: the change is absorbed.
+TEST(BackgroundModel, SlowFramesLearnNoFasterThanAtTheNominalFrameRate) {
+  const cv::Size size(48, 32);
+  const cv::Rect target(10, 8, 16, 12);
+  const double tau = 2.0, interval = 1.0 / 30.0, delta = 40.0;
+  const int slow_frames = 30;
+  for (const bool nominal : {true, false}) {
+    BackgroundParams p;
+    p.time_constant_s = tau;
+    p.build_duration_s = 0.5;
+    p.update_row_stride = 1;
+    p.nominal_frame_interval_s = nominal ? interval : 0.0;
+    BackgroundModel m = make(p, size);
+    cv::Mat1b out;
+    const cv::Mat3b bg(size, cv::Vec3b(80, 90, 100));
+    int frame = 0;
+    // 4 s at 30 fps: past phase 1, and past the first updates' cumulative averaging (1 / (n + 2) < 1 - e^(-1/60)).
+    for (; frame < 120; ++frame) ASSERT_TRUE(m.process(bg, frame_time(frame), {}, out));
+    ASSERT_EQ(m.phase(), BackgroundPhase::kDetecting);
+    cv::Mat3b f = bg.clone();
+    f(target).setTo(cv::Vec3b(120, 130, 140));
+    const MonoTime t0 = frame_time(frame);
+    for (int n = 1; n <= slow_frames; ++n)
+      ASSERT_TRUE(m.process(f, t0 + std::chrono::seconds(n), {}, out));  // one frame per second
+    const double learnt = nominal ? delta * (1.0 - std::exp(-slow_frames * interval / tau))  // 15.7 DN
+                                  : delta * (1.0 - std::exp(-slow_frames * 1.0 / tau));     // 40.0 DN
+    const cv::Vec3b mu = m.mean_image().at<cv::Vec3b>(target.y + target.height / 2, target.x + target.width / 2);
+    EXPECT_NEAR(mu[0], 80.0 + learnt, 1.5) << (nominal ? "nominal interval" : "time alone");
+    EXPECT_NEAR(mu[2], 100.0 + learnt, 1.5) << (nominal ? "nominal interval" : "time alone");
+    // The background around the target is where it was.
+    EXPECT_EQ(m.mean_image().at<cv::Vec3b>(1, 1), cv::Vec3b(80, 90, 100));
+  }
+}
+
 // Frame level: a sudden change of the whole image (a light switched on) is a global change; the model is
 // rebuilt from that frame, goes back to phase 1, and the next frame of the new light shows no foreground.
 TEST(BackgroundModel, GlobalChangeRebuildsTheModel) {

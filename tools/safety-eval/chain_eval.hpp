@@ -29,6 +29,7 @@ inline safety::ChainConfig chain_config_for(const sim::ScenarioSpec& spec) {
   cfg.robot.arm.T_robot_armbase = Eigen::Isometry3d(Eigen::Translation3d(spec.arm.mount_m));
   cfg.robot.arm.radius_m = spec.arm.radius_m;
   cfg.robot.arm.tool_length_m = spec.arm.tool_length_m;
+  cfg.perception.background.nominal_frame_interval_s = 1.0 / spec.fps;  // as the daemon sets it from cameras.fps
   return cfg;
 }
 

@@ -46,6 +46,8 @@ struct DetectOptions {
   // scenario: perception sees frame f at time origin + (t_f - origin) * time_stretch, as a daemon that runs
   // time_stretch times slower than an unpaced simulated source stamps its frames (arrival time). 1 = scene time.
   double time_stretch = 1.0;
+  // scenario experiment: learn by time alone (BackgroundParams::nominal_frame_interval_s = 0), as before session 10.
+  bool no_learn_clamp = false;
 };
 
 vision::PerceptionParams perception_params(const DetectOptions& o) {
@@ -215,7 +217,9 @@ int run_scenario(const DetectOptions& o) {
   auto simr = sim::Simulator::create(*spec);
   if (!simr) return fail(o.scenario + ": " + simr.error().message);
   sim::Simulator& sim = *simr;
-  const vision::PerceptionParams params = perception_params(o);
+  vision::PerceptionParams params = perception_params(o);
+  // The camera's frame interval, as the daemon sets it from cameras.fps.
+  params.background.nominal_frame_interval_s = o.no_learn_clamp ? 0.0 : 1.0 / spec->fps;
   std::array<std::unique_ptr<vision::PerceptionPipeline>, 2> pipes;
   for (std::size_t c = 0; c < 2; ++c) {
     auto p = vision::PerceptionPipeline::create(sim.rig().cameras[c].model, params);
@@ -504,6 +508,8 @@ void register_detect(CLI::App& app, int& exit_code) {
                   "scenario experiment: perception time runs this many times slower than the scene's (a slow daemon "
                   "stamping an unpaced source's frames on arrival)")
       ->check(CLI::Range(1.0, 20.0));
+  cmd->add_flag("--no-learn-clamp", opts->no_learn_clamp,
+                "scenario experiment: background learning by time alone (no nominal frame interval)");
   cmd->add_flag("--trace-misses", opts->trace_misses, "scenario: each person-frame no track covers, on stderr");
   cmd->callback([opts, &exit_code] {
     if (!opts->scenario.empty()) exit_code = run_scenario(*opts);
