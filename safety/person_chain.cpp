@@ -659,11 +659,15 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
     detection_valid = detection_valid && step->detection_valid;
     if (step->track_overflow > 0) overflow_ = true;
     // Rebuild after a global change: phase 1 again. (Phase 1 at start is the start-up, not a rebuild.)
+    // The step's phase is the one that classified the frame, so a change frame reports the phase before the
+    // change (session 10: checking the phase first cleared every rebuild on its first frame, and no rebuild was
+    // ever reported).
     if (step->background.global_change) {
       rebuild_active_[c] = true;
       rebuild_since_[c] = times[c];
+    } else if (step->background.phase == vision::BackgroundPhase::kDetecting) {
+      rebuild_active_[c] = false;
     }
-    if (step->background.phase == vision::BackgroundPhase::kDetecting) rebuild_active_[c] = false;
     if (rebuild_active_[c]) {
       result_.background_rebuild = true;
       result_.rebuild_duration = std::max(result_.rebuild_duration, times[c] - rebuild_since_[c]);

@@ -4,6 +4,7 @@
 // joints is a column of radius 0.10 (joint housings reach 0.20 from the z axis) and lies farther (>= y - 0.40).
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -356,6 +357,45 @@ TEST(PersonChain, NeverFixedTrackNominalIsTheNearEndOrTheFlaggedPrior) {
     }
     EXPECT_GE(seen, 30) << "prior " << prior;
   }
+}
+
+// A global change (the light switched on) rebuilds both cameras' models: the chain reports the rebuild, with its
+// duration, from the change frame until phase 1 is over (build_duration_s), and not before or after.
+TEST(PersonChain, GlobalChangeIsReportedAsARebuildUntilPhaseOneEnds) {
+  Scene scene;
+  PersonChain chain = make_chain(scene.rig());
+  const double build_s = test_config().perception.background.build_duration_s;
+  std::array<cv::Mat3b, 2> fr;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  int f = 0;
+  for (; f < 30; ++f) {  // 1 s of the empty scene: past the start-up phase 1 (0.3 s)
+    scene.render(nan, {true, true}, fr);
+    ASSERT_TRUE(chain.process(fr[0], vision::test::frame_time(f), fr[1], vision::test::frame_time(f), kZero));
+  }
+  EXPECT_FALSE(chain.result().background_rebuild) << "start-up is not a rebuild";
+  const int change = f;
+  int rebuilding = 0, last_rebuild = -1;
+  for (; f < change + 30; ++f) {
+    scene.render(nan, {true, true}, fr);
+    for (auto& im : fr) im.convertTo(im, CV_8UC3, 1.5, 20.0);  // the light switched on
+    ASSERT_TRUE(chain.process(fr[0], vision::test::frame_time(f), fr[1], vision::test::frame_time(f), kZero));
+    if (chain.result().background_rebuild) {
+      ++rebuilding;
+      last_rebuild = f;
+      EXPECT_NEAR(std::chrono::duration<double>(chain.result().rebuild_duration).count(), (f - change) / 30.0, 1e-6) << "frame " << f;
+    }
+    if (f == change) {
+      EXPECT_TRUE(chain.result().background_rebuild) << "the change frame starts the rebuild";
+    }
+  }
+  // Phase 1 runs build_duration_s from the change frame's time: 0.3 s at 30 fps ends at frame change + 9 (the
+  // phase switches after the frame whose time reaches it; nanosecond rounding of the frame times may make that
+  // the next frame).
+  const int end = change + static_cast<int>(std::lround(build_s * 30.0));
+  EXPECT_GE(last_rebuild, end);
+  EXPECT_LE(last_rebuild, end + 1);
+  EXPECT_EQ(rebuilding, last_rebuild - change + 1);
+  EXPECT_FALSE(chain.result().background_rebuild);
 }
 
 TEST(PersonChain, ErrorsClearTheResult) {
