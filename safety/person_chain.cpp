@@ -662,10 +662,12 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
     // The step's phase is the one that classified the frame, so a change frame reports the phase before the
     // change (session 10: checking the phase first cleared every rebuild on its first frame, and no rebuild was
     // ever reported).
-    if (step->background.global_change) {
+    // A return to the model from before the change (the scene came back) is phase 2 at once, not a rebuild.
+    if (step->background.global_change && !step->background.returned_to_previous) {
       rebuild_active_[c] = true;
       rebuild_since_[c] = times[c];
-    } else if (step->background.phase == vision::BackgroundPhase::kDetecting) {
+    } else if (step->background.phase == vision::BackgroundPhase::kDetecting ||
+               step->background.returned_to_previous) {
       rebuild_active_[c] = false;
     }
     if (rebuild_active_[c]) {

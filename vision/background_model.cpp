@@ -454,7 +454,87 @@ Expected<BackgroundModel, BackgroundError> BackgroundModel::create(const Backgro
   const auto groups = static_cast<std::size_t>(params.update_row_stride);
   m.group_last_update_.assign(groups, MonoTime{});
   m.group_updates_.assign(groups, 0);
+  if (params.return_to_previous_model) {
+    m.kept_mu_.assign(n, 0.f);
+    m.kept_var_.assign(n, 0.f);
+    m.kept_state_ = cv::Mat1b(h, w, kUnseen);
+    m.kept_flicker_floor_ = cv::Mat1b(h, w, static_cast<std::uint8_t>(0));
+    m.kept_ev1_ = cv::Mat1b(h, w, static_cast<std::uint8_t>(0));
+    m.kept_group_updates_.assign(groups, 0);
+  }
   return m;
+}
+
+void BackgroundModel::keep_model() noexcept {
+  std::copy(mu_.begin(), mu_.end(), kept_mu_.begin());
+  std::copy(var_.begin(), var_.end(), kept_var_.begin());
+  state_.copyTo(kept_state_);  // same size and type: no allocation
+  flicker_floor_.copyTo(kept_flicker_floor_);
+  ev1_.copyTo(kept_ev1_);
+  std::copy(group_updates_.begin(), group_updates_.end(), kept_group_updates_.begin());
+  have_kept_ = true;
+}
+
+bool BackgroundModel::kept_model_explains(const cv::Mat& bgr, const cv::Mat1b& no_update,
+                                          const cv::Mat1b& hidden) const noexcept {
+  // The frame level's rule against the kept model: the share of changed pixels among those the caller believes
+  // background (all valid ones when too few), changed = beyond k sigma in a channel. Pixels the kept model had
+  // not seen do not count.
+  const int h = valid_.rows, w = valid_.cols;
+  const float k2 = static_cast<float>(p_.k_sigma * p_.k_sigma);
+  const float vlo = static_cast<float>(p_.sigma_floor * p_.sigma_floor);
+  std::uint64_t bg_n = 0, bg_changed = 0, all_n = 0, all_changed = 0;
+  for (int y = 0; y < h; ++y) {
+    const std::uint8_t* img = bgr.ptr<std::uint8_t>(y);
+    const std::uint8_t* v = valid_.ptr<std::uint8_t>(y);
+    const std::uint8_t* st = kept_state_.ptr<std::uint8_t>(y);
+    const std::uint8_t* nu = no_update.empty() ? nullptr : no_update.ptr<std::uint8_t>(y);
+    const std::uint8_t* hd = hidden.empty() ? nullptr : hidden.ptr<std::uint8_t>(y);
+    const std::size_t base = static_cast<std::size_t>(y) * static_cast<std::size_t>(w) * 3;
+    for (int x = 0; x < w; ++x) {
+      if (v[x] == 0 || st[x] == kUnseen || (hd != nullptr && hd[x] != 0)) continue;
+      bool changed = false;
+      for (std::size_t ch = 0; ch < 3; ++ch) {
+        const std::size_t j = base + 3 * static_cast<std::size_t>(x) + ch;
+        const float d = static_cast<float>(img[3 * static_cast<std::size_t>(x) + ch]) - kept_mu_[j];
+        changed = changed || d * d > k2 * std::max(kept_var_[j], vlo);
+      }
+      ++all_n;
+      all_changed += changed ? 1u : 0u;
+      if (nu == nullptr || nu[x] == 0) {
+        ++bg_n;
+        bg_changed += changed ? 1u : 0u;
+      }
+    }
+  }
+  const bool enough_background =
+      static_cast<double>(bg_n) >= p_.min_background_share * static_cast<double>(valid_count_);
+  const double n = static_cast<double>(enough_background ? bg_n : all_n);
+  const double changed = static_cast<double>(enough_background ? bg_changed : all_changed);
+  // The kept model must know most of the image: a model of a quarter of it says nothing about the rest.
+  return all_n * 2 >= valid_count_ && n > 0.0 && changed <= p_.global_change_fraction * n;
+}
+
+void BackgroundModel::return_to_kept_model(const cv::Mat& bgr, MonoTime t) noexcept {
+  std::copy(kept_mu_.begin(), kept_mu_.end(), mu_.begin());
+  std::copy(kept_var_.begin(), kept_var_.end(), var_.begin());
+  kept_state_.copyTo(state_);
+  kept_flicker_floor_.copyTo(flicker_floor_);
+  kept_ev1_.copyTo(ev1_);
+  ev2_.setTo(0);  // second modes are not kept
+  flicker_.setTo(0);
+  age_.setTo(0);
+  for (std::size_t i = 0; i < mu_.size(); ++i) refresh_derived(i);
+  const int h = valid_.rows, w = valid_.cols;
+  for (int y = 0; y < h; ++y) {
+    const std::uint8_t* src = bgr.ptr<std::uint8_t>(y);
+    for (cv::Mat& f : ring_) std::memcpy(f.ptr<std::uint8_t>(y), src, static_cast<std::size_t>(w) * 3);
+  }
+  std::copy(kept_group_updates_.begin(), kept_group_updates_.end(), group_updates_.begin());
+  std::fill(group_last_update_.begin(), group_last_update_.end(), t);
+  phase_ = BackgroundPhase::kDetecting;
+  phase_start_ = t;
+  have_kept_ = false;  // used once: the next change keeps the model then in use
 }
 
 void BackgroundModel::refresh_derived(std::size_t i) noexcept {
@@ -897,11 +977,21 @@ Expected<BackgroundStep, BackgroundError> BackgroundModel::process(const cv::Mat
     } else {
       // The reference, if it explains the new frame under one gain, is a better start than the frame itself
       // (see rebuild_reference_max_mismatch); rarely run (global changes), so a full pass is affordable here.
+      step.global_change = true;
+      if (p_.return_to_previous_model && have_kept_ && kept_model_explains(bgr, no_update, hidden)) {
+        return_to_kept_model(bgr, t);
+        step.returned_to_previous = true;
+        step.foreground_pixels = 0;
+        step.foreground_box = cv::Rect();
+        return step;
+      }
+      // Keep the model of the scene before this change if it was complete (phase 2); otherwise the one kept at
+      // an earlier change stays (a change during a rebuild: the cover's dark frames then the uncovered scene).
+      if (p_.return_to_previous_model && phase_ == BackgroundPhase::kDetecting) keep_model();
       const bool from_ref = have_reference_ && p_.rebuild_reference_max_mismatch > 0.0 &&
                             start_from_reference(bgr, t, hidden) && blend_reference_with_frame(bgr, hidden, keep);
       if (!from_ref) initialise(bgr, t, hidden, keep);
       step.rebuilt_from_reference = from_ref;
-      step.global_change = true;
     }
     step.foreground_pixels = 0;
     step.foreground_box = cv::Rect();

@@ -89,6 +89,15 @@ struct BackgroundParams {
   // run 2) the arm ran 7x longer with it, but false tracks then accumulated after a frozen camera until the
   // track capacity overflowed (an unexplained fault); not yet understood, so it stays off. 0.5 is the tested value.
   double rebuild_reference_max_mismatch = 0.0;
+  // Return after a global change: the model in use before a global change (if it was past phase 1) is kept, and
+  // when a later global change brings a frame that this kept model explains again (at most
+  // global_change_fraction of the pixels believed background differ from it: the paper's rule, applied to the
+  // old model), the model returns to it instead of rebuilding: a covered lens uncovered, a light switched back.
+  // A person who stood still through the change is then foreground at once, since the kept model never learnt
+  // them (selective update); a rebuilt model would learn them in phase 1 unless their track survived the change
+  // (session 10: the soak's crowd scene loses people after a cover this way). Costs a copy of the model's
+  // statistics (27 bytes per pixel), allocated at creation; copied only at global changes.
+  bool return_to_previous_model = true;
   // Model rows updated per frame: 1 in update_row_stride (1 = every row every frame). Time constants are kept.
   int update_row_stride = 4;
   // The camera's nominal frame interval (1 / fps; 0 = unknown). When set, one update learns at most what it would
@@ -144,6 +153,7 @@ struct BackgroundStep {
   bool from_reference = false;      // first frame, classified against the commissioning reference
   bool reference_rejected = false;  // first frame: the reference did not match the scene (as a global change)
   bool rebuilt_from_reference = false;  // global change: the model restarted from the commissioning reference
+  bool returned_to_previous = false;    // global change: back to the model from before the last change (no rebuild)
   std::uint32_t valid_pixels = 0;
   std::uint32_t background_pixels = 0;  // valid pixels the caller believes background (no_update == 0)
   std::uint32_t changed_pixels = 0;     // of those, changed by the model test or the frame difference
@@ -224,6 +234,12 @@ class BackgroundModel {
   [[nodiscard]] bool blend_reference_with_frame(const cv::Mat& bgr, const cv::Mat1b& hidden,
                                                 std::span<const cv::Rect> keep) noexcept;
   void refresh_derived(std::size_t i) noexcept;
+  // return_to_previous_model: keeps the current statistics; tells whether the kept ones explain `bgr`; returns
+  // to them (phase 2, this frame's ring).
+  void keep_model() noexcept;
+  [[nodiscard]] bool kept_model_explains(const cv::Mat& bgr, const cv::Mat1b& no_update,
+                                         const cv::Mat1b& hidden) const noexcept;
+  void return_to_kept_model(const cv::Mat& bgr, MonoTime t) noexcept;
 
   BackgroundParams p_{};
   cv::Mat1b valid_;
@@ -252,6 +268,11 @@ class BackgroundModel {
   // Per row group (row % stride): time of its last update and updates since (re)initialisation.
   std::vector<MonoTime> group_last_update_;
   std::vector<std::uint32_t> group_updates_;
+  // The model kept at the last global change from phase 2 (return_to_previous_model).
+  bool have_kept_ = false;
+  std::vector<float> kept_mu_, kept_var_;
+  cv::Mat1b kept_state_, kept_flicker_floor_, kept_ev1_;
+  std::vector<std::uint32_t> kept_group_updates_;
 };
 
 }  // namespace safetyd::vision

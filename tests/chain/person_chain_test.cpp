@@ -396,6 +396,17 @@ TEST(PersonChain, GlobalChangeIsReportedAsARebuildUntilPhaseOneEnds) {
   EXPECT_LE(last_rebuild, end + 1);
   EXPECT_EQ(rebuilding, last_rebuild - change + 1);
   EXPECT_FALSE(chain.result().background_rebuild);
+  // The light switched off again: the scene of the model from before the change, which the models return to
+  // (BackgroundParams::return_to_previous_model): a global change, but no rebuild.
+  for (int back = f; f < back + 10; ++f) {
+    scene.render(nan, {true, true}, fr);
+    ASSERT_TRUE(chain.process(fr[0], vision::test::frame_time(f), fr[1], vision::test::frame_time(f), kZero));
+    if (f == back) {
+      EXPECT_TRUE(chain.result().perception[0].background.returned_to_previous);
+      EXPECT_TRUE(chain.result().perception[1].background.returned_to_previous);
+    }
+    EXPECT_FALSE(chain.result().background_rebuild) << "frame " << f;
+  }
 }
 
 TEST(PersonChain, ErrorsClearTheResult) {

@@ -2,9 +2,11 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <random>
+#include <vector>
 
 #include "tests/perception/test_support.hpp"
 
@@ -253,6 +255,99 @@ TEST(BackgroundModel, SlowFramesLearnNoFasterThanAtTheNominalFrameRate) {
     // The background around the target is where it was.
     EXPECT_EQ(m.mean_image().at<cv::Vec3b>(1, 1), cv::Vec3b(80, 90, 100));
   }
+}
+
+// A covered lens: the cover is a global change (rebuild from the dark frames); the uncovered scene is another one.
+// The model from before the cover explains it again, so the model returns to it: a person who stood still
+// through the cover, and whose track did not survive it (the caller protects nothing), is foreground at once and
+// stays so. Without the return, the rebuilt model learns them in phase 1 (the hazard the return removes).
+TEST(BackgroundModel, AnUncoveredLensReturnsToTheModelFromBeforeTheCover) {
+  const cv::Size size(96, 64);
+  const cv::Rect person(30, 20, 14, 30);
+  for (const bool ret : {true, false}) {
+    BackgroundParams p;
+    p.build_duration_s = 0.5;
+    p.return_to_previous_model = ret;
+    BackgroundModel m = make(p, size);
+    cv::Mat1b out;
+    const cv::Mat3b bg = test::textured_background(size);
+    cv::Mat3b with_person = bg.clone();
+    with_person(person).setTo(cv::Vec3b(40, 60, 170));
+    cv::Mat1b track(size, static_cast<std::uint8_t>(0));
+    track(person).setTo(255);
+    const cv::Mat3b covered(size, cv::Vec3b(4, 4, 4));
+    int f = 0;
+    for (; f < 40; ++f) ASSERT_TRUE(m.process(bg, frame_time(f), {}, out));
+    ASSERT_EQ(m.phase(), BackgroundPhase::kDetecting);
+    for (; f < 70; ++f) ASSERT_TRUE(m.process(with_person, frame_time(f), track, out));  // walked in, tracked
+    EXPECT_EQ(count(out(person)), person.area());
+    auto s = m.process(covered, frame_time(f++), {}, out);
+    ASSERT_TRUE(s);
+    EXPECT_TRUE(s->global_change);
+    EXPECT_FALSE(s->returned_to_previous) << "nothing kept yet";
+    for (int k = 0; k < 45; ++k, ++f) ASSERT_TRUE(m.process(covered, frame_time(f), {}, out));  // 1.5 s
+    s = m.process(with_person, frame_time(f++), {}, out);  // uncovered; the track was lost
+    ASSERT_TRUE(s);
+    EXPECT_TRUE(s->global_change);
+    EXPECT_EQ(s->returned_to_previous, ret);
+    EXPECT_EQ(m.phase(), ret ? BackgroundPhase::kDetecting : BackgroundPhase::kBuilding);
+    ASSERT_TRUE(m.process(with_person, frame_time(f++), {}, out));
+    if (ret) {
+      // The next frame shows the person whole, so the caller tracks them again (and protects the track).
+      EXPECT_EQ(count(out(person)), person.area()) << "the person is foreground at once";
+      EXPECT_LT(count(out) - person.area(), size.area() / 100) << "the rest is background";
+      for (int k = 0; k < 60; ++k, ++f) ASSERT_TRUE(m.process(with_person, frame_time(f), track, out));  // 2 s
+      EXPECT_EQ(count(out(person)), person.area());
+    } else {
+      // Phase 1 sees motion only: nothing of the standing person, so nothing to track; then they are learnt.
+      int seen = count(out(person));
+      for (int k = 0; k < 60; ++k, ++f) {
+        ASSERT_TRUE(m.process(with_person, frame_time(f), {}, out));
+        seen = std::max(seen, count(out(person)));
+      }
+      EXPECT_EQ(m.phase(), BackgroundPhase::kDetecting);
+      EXPECT_EQ(count(out(person)), 0) << "rebuilt: the person standing still is background";
+      EXPECT_LT(seen, person.area() / 10) << "and was never more than a fragment";
+    }
+  }
+}
+
+// The return is only to a model that explains the frame: a new light that stays is rebuilt as usual (and the
+// model of the light before it is kept), and coming back to that light returns to its model.
+TEST(BackgroundModel, ReturnsOnlyToAModelThatExplainsTheFrame) {
+  const cv::Size size(96, 64);
+  BackgroundParams p;
+  p.build_duration_s = 0.5;
+  BackgroundModel m = make(p, size);
+  cv::Mat1b out;
+  const cv::Mat3b bg = test::textured_background(size);
+  cv::Mat3b light_a, light_b;
+  bg.convertTo(light_a, CV_8UC3, 1.5, 20.0);
+  bg.convertTo(light_b, CV_8UC3, 0.5, 0.0);
+  int f = 0;
+  const auto run = [&](const cv::Mat3b& frame, int n) {
+    std::vector<BackgroundStep> steps;
+    for (int k = 0; k < n; ++k, ++f) {
+      auto s = m.process(frame, frame_time(f), {}, out);
+      EXPECT_TRUE(s);
+      if (s) steps.push_back(*s);
+    }
+    return steps;
+  };
+  (void)run(bg, 40);
+  auto s = run(light_a, 40);  // a new light: rebuilt (the first model is kept)
+  EXPECT_TRUE(s.front().global_change);
+  EXPECT_FALSE(s.front().returned_to_previous);
+  EXPECT_EQ(m.phase(), BackgroundPhase::kDetecting);
+  s = run(light_b, 40);  // another one: the first model does not explain it; the model of light A is kept
+  EXPECT_TRUE(s.front().global_change);
+  EXPECT_FALSE(s.front().returned_to_previous);
+  s = run(light_a, 5);  // light A again: back to its model, phase 2 at once
+  EXPECT_TRUE(s.front().global_change);
+  EXPECT_TRUE(s.front().returned_to_previous);
+  EXPECT_EQ(m.phase(), BackgroundPhase::kDetecting);
+  EXPECT_EQ(count(out), 0);
+  for (std::size_t k = 1; k < s.size(); ++k) EXPECT_FALSE(s[k].global_change);
 }
 
 // Frame level: a sudden change of the whole image (a light switched on) is a global change; the model is

@@ -48,6 +48,8 @@ struct DetectOptions {
   double time_stretch = 1.0;
   // scenario experiment: learn by time alone (BackgroundParams::nominal_frame_interval_s = 0), as before session 10.
   bool no_learn_clamp = false;
+  // scenario experiment: rebuild after every global change (BackgroundParams::return_to_previous_model off).
+  bool no_return = false;
 };
 
 vision::PerceptionParams perception_params(const DetectOptions& o) {
@@ -220,6 +222,7 @@ int run_scenario(const DetectOptions& o) {
   vision::PerceptionParams params = perception_params(o);
   // The camera's frame interval, as the daemon sets it from cameras.fps.
   params.background.nominal_frame_interval_s = o.no_learn_clamp ? 0.0 : 1.0 / spec->fps;
+  if (o.no_return) params.background.return_to_previous_model = false;
   std::array<std::unique_ptr<vision::PerceptionPipeline>, 2> pipes;
   for (std::size_t c = 0; c < 2; ++c) {
     auto p = vision::PerceptionPipeline::create(sim.rig().cameras[c].model, params);
@@ -243,7 +246,7 @@ int run_scenario(const DetectOptions& o) {
   Timing all_times;
   TrackCoverage coverage;
   std::array<TrackCoverage, 2> cam_coverage;
-  std::uint64_t global_changes = 0, errors = 0, ghosts = 0, overflow = 0;
+  std::uint64_t global_changes = 0, returns = 0, errors = 0, ghosts = 0, overflow = 0;
   bool faults = !spec->camera_faults.empty();
   std::string first_error;
   const std::int64_t n = o.max_frames >= 0 ? std::min(o.max_frames, sim.frame_count()) : sim.frame_count();
@@ -272,6 +275,7 @@ int run_scenario(const DetectOptions& o) {
         continue;
       }
       global_changes += st->background.global_change ? 1u : 0u;
+      returns += st->background.returned_to_previous ? 1u : 0u;
       ghosts += st->ghosts_relearnt;
       overflow += st->track_overflow;
       score_labels(person_mask(*pipes[c]), rc.labels, pipes[c]->valid_mask(), px[c]);
@@ -310,7 +314,7 @@ int run_scenario(const DetectOptions& o) {
     j.field("person_frame_recall", coverage.recall()).field("person_frames", coverage.instances());
     j.field("id_switches", coverage.id_switches());
     write_timing(j, all_times);
-    j.field("global_changes", global_changes).field("ghosts_relearnt", ghosts).field("track_overflow", overflow);
+    j.field("global_changes", global_changes).field("returns_to_previous_model", returns).field("ghosts_relearnt", ghosts).field("track_overflow", overflow);
     j.field("errors", errors);
     if (errors > 0) j.field("first_error", first_error);
     j.begin_array("cameras");
@@ -510,6 +514,8 @@ void register_detect(CLI::App& app, int& exit_code) {
       ->check(CLI::Range(1.0, 20.0));
   cmd->add_flag("--no-learn-clamp", opts->no_learn_clamp,
                 "scenario experiment: background learning by time alone (no nominal frame interval)");
+  cmd->add_flag("--no-return", opts->no_return,
+                "scenario experiment: rebuild after every global change (no return to the previous model)");
   cmd->add_flag("--trace-misses", opts->trace_misses, "scenario: each person-frame no track covers, on stderr");
   cmd->callback([opts, &exit_code] {
     if (!opts->scenario.empty()) exit_code = run_scenario(*opts);
