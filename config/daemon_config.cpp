@@ -1,6 +1,7 @@
 #include "config/daemon_config.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -447,7 +448,8 @@ void read_outputs(Section& s, OutputsConfig& o) {
   }
 }
 
-void read_diagnostics(Section& s, DiagnosticsConfig& d, const TimingConfig& t) {
+void read_diagnostics(Section& s, DiagnosticsConfig& d, const TimingConfig& t, const PerceptionConfig& p,
+                      const CamerasConfig& cams) {
   d.camera_timeout = s.millis("camera_timeout_ms", 66.667, {1.0, 2000.0});
   d.frozen_frames = s.int32("frozen_frames", "frames", 2, {2, 100});
   d.brightness_min = s.num("brightness_min", "DN", 15.0, {0.0, 255.0});
@@ -458,6 +460,15 @@ void read_diagnostics(Section& s, DiagnosticsConfig& d, const TimingConfig& t) {
   d.arm_status_timeout = s.millis("arm_status_timeout_ms", 100.0, {1.0, 1000.0});
   d.arm_confirm_time = s.millis("arm_confirm_time_ms", 500.0, {1.0, 10000.0});
   if (d.brightness_min >= d.brightness_max) s.fail("brightness_max", "brightness_max must be above brightness_min");
+  // A rebuild lasts phase 1 (phase1_frames at cameras.fps) and is reported up to the frame that ends it: a limit
+  // not above that plus one frame would turn every light switch into a fault.
+  if (cams.fps > 0.0) {
+    const double phase1_ms = 1000.0 * (static_cast<double>(p.phase1_frames) + 1.0) / cams.fps;
+    if (std::chrono::duration<double, std::milli>(d.rebuild_max).count() <= phase1_ms) {
+      s.fail("rebuild_max_ms", "rebuild limit " + fmt_ms(d.rebuild_max) + " must exceed phase 1 plus one frame (" +
+                                   canon_double(phase1_ms) + " ms: perception.phase1_frames at cameras.fps)");
+    }
+  }
   if (t.frame_period.count() > 0 && d.camera_timeout <= t.frame_period) {
     s.fail("camera_timeout_ms", "camera timeout " + fmt_ms(d.camera_timeout) + " must exceed the frame period " +
                                     fmt_ms(t.frame_period));
@@ -569,7 +580,7 @@ std::vector<ConfigError> read_all(const toml::table& table, const std::string& n
   section("robot", true, [&](Section& s) { read_robot(s, c.robot); });
   section("zones", true, [&](Section& s) { read_zones(s, c.zones, c.robot, c); });
   section("outputs", true, [&](Section& s) { read_outputs(s, c.outputs); });
-  section("diagnostics", false, [&](Section& s) { read_diagnostics(s, c.diagnostics, c.timing); });
+  section("diagnostics", false, [&](Section& s) { read_diagnostics(s, c.diagnostics, c.timing, c.perception, c.cameras); });
   section("daemon", false, [&](Section& s) { read_daemon(s, c.daemon, c.cameras, base_dir); });
   // `root` wraps a copy of root_reader; the copy saw every section key, so it reports the unknown ones.
   root.finish();

@@ -160,6 +160,9 @@ INSTANTIATE_TEST_SUITE_P(
              "without gaps"},
         Case{"stop_distance_inconsistent", replace_line(23, "stop_distance_m = 0.2"), "test.toml:19:",
              "robot.speed_level", "exceeds speed x stop time"},
+        // Phase 1 (60 frames at 30 fps) plus the frame that ends it: 2033 ms.
+        Case{"rebuild_limit_within_phase1", append("[diagnostics]\nrebuild_max_ms = 2000.0\n"), "test.toml:33:",
+             "diagnostics.rebuild_max_ms", "must exceed phase 1 plus one frame"},
         Case{"misspelt_section", replace_line(18, "[robots]"), "test.toml:18:", "robots", "unknown key"},
         Case{"missing_section", first_lines(29), "test.toml:", "outputs", "required table is missing"}),
     [](const ::testing::TestParamInfo<Case>& i) { return std::string(i.param.name); });
