@@ -442,7 +442,8 @@ std::string latch_test_config(const fs::path& dir, const std::string& scene_extr
     << "[zones]\nrestart = \"automatic\"\nauto_restart_clear_ms = 2000.0\nmin_stop_time_ms = 500.0\n"
     << "[[zones.field_set]]\nname = \"reduced\"\nspeed_level = 0\nprotective_m = 2.6\nwarning_m = 3.4\n"
     << "[[zones.field_set]]\nname = \"full\"\nspeed_level = 1\nprotective_m = 3.5\nwarning_m = 4.3\n"
-    << "[outputs]\nstdout = true\n[diagnostics]\ncamera_timeout_ms = 480.0\n"
+    // Phase 1 is 60 frames (12 s at 5 fps): the rebuild limit must exceed it and one frame (a config rule).
+    << "[outputs]\nstdout = true\n[diagnostics]\ncamera_timeout_ms = 480.0\nrebuild_max_ms = 13000.0\n"
     << "[daemon]\nsocket_path = \"" << (dir / "ctl.sock").string() << "\"\nrun_marker = \"running\"\n"
     << "reset_group = \"" << (g != nullptr ? g->gr_name : "root") << "\"\nstatus_period_ms = 200.0\n";
   return c.str();
