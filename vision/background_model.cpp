@@ -666,6 +666,7 @@ Expected<void, BackgroundError> BackgroundModel::set_reference(const cv::Mat& me
   else known.copyTo(ref_known_);
   have_reference_ = true;
   initialised_ = false;  // the next frame starts from the reference
+  have_kept_ = false;
   return {};
 }
 
@@ -975,9 +976,8 @@ Expected<BackgroundStep, BackgroundError> BackgroundModel::process(const cv::Mat
       step.first_frame = true;
       step.reference_rejected = true;
     } else {
-      // The reference, if it explains the new frame under one gain, is a better start than the frame itself
-      // (see rebuild_reference_max_mismatch); rarely run (global changes), so a full pass is affordable here.
       step.global_change = true;
+      // Global changes are rare, so the full passes below (the kept model's test, a copy) are affordable here.
       if (p_.return_to_previous_model && have_kept_ && kept_model_explains(bgr, no_update, hidden)) {
         return_to_kept_model(bgr, t);
         step.returned_to_previous = true;
@@ -988,6 +988,8 @@ Expected<BackgroundStep, BackgroundError> BackgroundModel::process(const cv::Mat
       // Keep the model of the scene before this change if it was complete (phase 2); otherwise the one kept at
       // an earlier change stays (a change during a rebuild: the cover's dark frames then the uncovered scene).
       if (p_.return_to_previous_model && phase_ == BackgroundPhase::kDetecting) keep_model();
+      // The reference, if it explains the new frame under one gain, is a better start than the frame itself
+      // (see rebuild_reference_max_mismatch).
       const bool from_ref = have_reference_ && p_.rebuild_reference_max_mismatch > 0.0 &&
                             start_from_reference(bgr, t, hidden) && blend_reference_with_frame(bgr, hidden, keep);
       if (!from_ref) initialise(bgr, t, hidden, keep);

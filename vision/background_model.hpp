@@ -195,7 +195,11 @@ class BackgroundModel {
                                                               const cv::Mat1b& known);
 
   // Forces a rebuild from the next frame on (e.g. after a camera fault cleared); a reference is used again.
-  void reset() noexcept { initialised_ = false; }
+  // A model kept for a return (return_to_previous_model) is forgotten too.
+  void reset() noexcept {
+    initialised_ = false;
+    have_kept_ = false;
+  }
 
   [[nodiscard]] BackgroundPhase phase() const noexcept { return phase_; }
   [[nodiscard]] cv::Size size() const noexcept { return valid_.size(); }
