@@ -658,11 +658,10 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
     result_.processed_ok[c] = true;
     detection_valid = detection_valid && step->detection_valid;
     if (step->track_overflow > 0) overflow_ = true;
-    // Rebuild after a global change: phase 1 again. (Phase 1 at start is the start-up, not a rebuild.)
-    // The step's phase is the one that classified the frame, so a change frame reports the phase before the
-    // change (session 10: checking the phase first cleared every rebuild on its first frame, and no rebuild was
-    // ever reported).
-    // A return to the model from before the change (the scene came back) is phase 2 at once, not a rebuild.
+    // Rebuild after a global change: phase 1 again (phase 1 at start is the start-up, not a rebuild; a return to
+    // the model from before the change is phase 2 at once). The step's phase is the one that classified the
+    // frame, i.e. the phase before the change on a change frame (session 10: testing it first cleared every
+    // rebuild on its first frame, and no rebuild was ever reported).
     if (step->background.global_change && !step->background.returned_to_previous) {
       rebuild_active_[c] = true;
       rebuild_since_[c] = times[c];

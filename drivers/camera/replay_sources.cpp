@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 #include <thread>
+#include <vector>
 
 namespace safetyd::drivers {
 namespace {
@@ -27,22 +28,33 @@ Expected<void, CameraErrc> to_bgr(const cv::Mat& in, cv::Mat3b& out) {
   return {};
 }
 
-// Image files the replay source decodes: PNG, JPEG, BMP and PNM (P1-P6), told by their first bytes. cv::imread
-// picks its decoder from the file's signature; this list keeps it to those four, each with a signature at byte 0
+// Image files the replay source decodes: PNG, JPEG, BMP and PNM (P1-P6), told by their first bytes. OpenCV
+// picks its decoder from the data's signature; this list keeps it to those four, each with a signature at byte 0
 // that no decoder OpenCV tries before it matches. Why: fuzz_camera_frame (session 8) found that a file with
 // "DICM" at byte 128 reaches OpenCV's DICOM decoder (GDCM), whose failed assert aborts the process.
-bool supported_image_file(const std::string& path) {
-  unsigned char head[8] = {};
-  std::FILE* f = std::fopen(path.c_str(), "rb");
-  if (f == nullptr) return false;
-  const std::size_t n = std::fread(head, 1, sizeof head, f);
-  std::fclose(f);
+bool supported_image(const std::vector<unsigned char>& data) {
+  const std::size_t n = data.size();
+  const unsigned char* head = data.data();
   static constexpr unsigned char kPng[8] = {0x89, 'P', 'N', 'G', 0x0D, 0x0A, 0x1A, 0x0A};
   if (n >= 8 && std::equal(head, head + 8, kPng)) return true;
   if (n >= 3 && head[0] == 0xFF && head[1] == 0xD8 && head[2] == 0xFF) return true;  // JPEG SOI + marker
   if (n >= 2 && head[0] == 'B' && head[1] == 'M') return true;                       // BMP
   return n >= 3 && head[0] == 'P' && head[1] >= '1' && head[1] <= '6' &&
          (head[2] == ' ' || head[2] == '\n' || head[2] == '\r' || head[2] == '\t');  // PNM
+}
+
+// The whole file into `data` (its capacity is reused from frame to frame), read once: the signature is checked
+// and the image decoded from the same bytes. False when it cannot be read.
+bool read_file(const std::string& path, std::vector<unsigned char>& data) {
+  std::FILE* f = std::fopen(path.c_str(), "rb");
+  if (f == nullptr) return false;
+  data.clear();
+  unsigned char chunk[65536];
+  std::size_t got = 0;
+  while ((got = std::fread(chunk, 1, sizeof chunk, f)) > 0) data.insert(data.end(), chunk, chunk + got);
+  const bool ok = std::ferror(f) == 0;
+  std::fclose(f);
+  return ok;
 }
 
 }  // namespace
@@ -93,10 +105,10 @@ Expected<std::unique_ptr<ImageSequenceSource>, CameraErrc> ImageSequenceSource::
   src->suffix_ = src->pattern_.substr(i + 1);
   src->pad_width_ = width;
   src->zero_pad_ = zero;
-  const std::string first_path = src->path_of(first_index);
-  if (!supported_image_file(first_path)) return unexpected(CameraErrc::kOpenFailed);
+  if (!read_file(src->path_of(first_index), src->file_) || !supported_image(src->file_))
+    return unexpected(CameraErrc::kOpenFailed);
   try {
-    const cv::Mat first = cv::imread(first_path, cv::IMREAD_COLOR);
+    const cv::Mat first = cv::imdecode(src->file_, cv::IMREAD_COLOR);
     if (first.empty()) return unexpected(CameraErrc::kOpenFailed);
     src->width_ = first.cols;
     src->height_ = first.rows;
@@ -110,9 +122,9 @@ Expected<void, CameraErrc> ImageSequenceSource::read(CameraFrame& out) {
   const std::string path = path_of(next_index_);
   std::error_code ec;
   if (path.empty() || !std::filesystem::exists(path, ec)) return unexpected(CameraErrc::kEndOfStream);
-  if (!supported_image_file(path)) return unexpected(CameraErrc::kBadFrame);
+  if (!read_file(path, file_) || !supported_image(file_)) return unexpected(CameraErrc::kBadFrame);
   try {
-    const cv::Mat img = cv::imread(path, cv::IMREAD_UNCHANGED);
+    const cv::Mat img = cv::imdecode(file_, cv::IMREAD_UNCHANGED);
     if (auto r = to_bgr(img, out.image); !r) return r;
   } catch (const cv::Exception&) {
     return unexpected(CameraErrc::kBadFrame);

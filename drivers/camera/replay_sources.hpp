@@ -6,6 +6,7 @@
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "drivers/camera/camera_source.hpp"
 
@@ -42,6 +43,7 @@ class ImageSequenceSource final : public CameraSource {
   std::string pattern_;
   std::string prefix_;
   std::string suffix_;
+  std::vector<unsigned char> file_;  // the current file's bytes (capacity reused)
   int pad_width_ = 0;
   bool zero_pad_ = false;
   int next_index_;

@@ -48,13 +48,14 @@ struct DetectOptions {
   double time_stretch = 1.0;
   // scenario experiment: learn by time alone (BackgroundParams::nominal_frame_interval_s = 0), as before session 10.
   bool no_learn_clamp = false;
-  // scenario experiment: rebuild after every global change (BackgroundParams::return_to_previous_model off).
+  // experiment: rebuild after every global change (BackgroundParams::return_to_previous_model off).
   bool no_return = false;
 };
 
 vision::PerceptionParams perception_params(const DetectOptions& o) {
   vision::PerceptionParams params;
   apply_second_mode(params, o.second_mode_step);
+  if (o.no_return) params.background.return_to_previous_model = false;
   return params;
 }
 
@@ -222,7 +223,6 @@ int run_scenario(const DetectOptions& o) {
   vision::PerceptionParams params = perception_params(o);
   // The camera's frame interval, as the daemon sets it from cameras.fps.
   params.background.nominal_frame_interval_s = o.no_learn_clamp ? 0.0 : 1.0 / spec->fps;
-  if (o.no_return) params.background.return_to_previous_model = false;
   std::array<std::unique_ptr<vision::PerceptionPipeline>, 2> pipes;
   for (std::size_t c = 0; c < 2; ++c) {
     auto p = vision::PerceptionPipeline::create(sim.rig().cameras[c].model, params);
@@ -515,7 +515,7 @@ void register_detect(CLI::App& app, int& exit_code) {
   cmd->add_flag("--no-learn-clamp", opts->no_learn_clamp,
                 "scenario experiment: background learning by time alone (no nominal frame interval)");
   cmd->add_flag("--no-return", opts->no_return,
-                "scenario experiment: rebuild after every global change (no return to the previous model)");
+                "experiment: rebuild after every global change (no return to the previous model)");
   cmd->add_flag("--trace-misses", opts->trace_misses, "scenario: each person-frame no track covers, on stderr");
   cmd->callback([opts, &exit_code] {
     if (!opts->scenario.empty()) exit_code = run_scenario(*opts);
