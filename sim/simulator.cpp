@@ -855,8 +855,16 @@ struct Simulator::Impl {
     }
   }
 
+  [[nodiscard]] std::uint64_t noise_offset(int cam, std::int64_t f) const {
+    return hash3(spec.seed, 300 + static_cast<std::uint64_t>(cam), static_cast<std::uint64_t>(f)) % kNoiseSlack;
+  }
+  // A real sensor's noise never repeats bit for bit. Two consecutive frames at one offset (1 in 65536) gave two
+  // identical images of a static or covered scene, which the diagnostics rightly call a frozen camera (a soak's
+  // unexplained 0x1002 under a cover): a frame never takes its predecessor's offset. (It can still meet the
+  // predecessor's shifted one if three offsets in a row coincide, about 1 in 2^32.)
   [[nodiscard]] const std::int8_t* noise_for(int cam, std::int64_t f) const {
-    const std::uint64_t off = hash3(spec.seed, 300 + static_cast<std::uint64_t>(cam), static_cast<std::uint64_t>(f)) % kNoiseSlack;
+    std::uint64_t off = noise_offset(cam, f);
+    if (f > 0 && off == noise_offset(cam, f - 1)) off = (off + 1) % kNoiseSlack;
     return noise.data() + off;
   }
 

@@ -224,6 +224,25 @@ TEST(SimRender, DeterministicForASeed) {
   EXPECT_EQ(ra.truth.people[0].min_distance_m, rc.truth.people[0].min_distance_m);
 }
 
+// Sensor noise is independent from frame to frame, so two consecutive frames of a covered (or static) camera are
+// never bit-identical; identical frames are what the frozen-camera diagnostic looks for. With seed 1, camera 1's
+// frames 3983 and 3984 drew the same noise offset before the simulator prevented it (a soak's false 0x1002).
+TEST(SimRender, ConsecutiveCoveredFramesAreNeverIdentical) {
+  ScenarioSpec spec = standing_person(1.5, 1.0);
+  spec.seed = 1;
+  spec.duration_s = 140;
+  spec.camera_faults = {CameraFaultSpec{1, CameraFault::kCover, 0.0, 140.0}};
+  auto sim = Simulator::create(spec);
+  ASSERT_TRUE(sim);
+  Rendered prev = render(*sim, 3983);
+  for (std::int64_t f = 3984; f < 3990; ++f) {
+    Rendered cur = render(*sim, f);
+    ASSERT_TRUE(cur.truth.camera_covered[1]);
+    EXPECT_GT(cv::norm(prev.cams[1].image, cur.cams[1].image, cv::NORM_L1), 0.0) << "frames " << f - 1 << ", " << f;
+    prev = std::move(cur);
+  }
+}
+
 TEST(SimRender, EachCameraSeesTheOthersLed) {
   auto sim = Simulator::create(standing_person(2.0, 2.0));
   ASSERT_TRUE(sim);

@@ -163,7 +163,12 @@ int run_soak(const SoakOptions& o) {
         std::fprintf(stderr, " seen");
         for (const auto& p : r.in.persons)
           std::fprintf(stderr, " %d:%.2f/%u", p.track_id, p.distance_lo_m, static_cast<unsigned>(p.cameras));
-        std::fprintf(stderr, " valid %d\n", r.in.evidence_valid ? 1 : 0);
+        std::fprintf(stderr, " valid %d", r.in.evidence_valid ? 1 : 0);
+        // Each camera's sequence number, capture time (ms) and image signature: what the frozen and timeout checks judge.
+        for (const auto& c : r.in.cameras)
+          std::fprintf(stderr, " cam %" PRIu64 "@%.1f/%016" PRIx64, c.sequence, c.captured_at.seconds() * 1e3,
+                       c.health.signature);
+        std::fprintf(stderr, "\n");
       }
       const std::size_t set = std::min<std::size_t>(d.field_set, mcfg.zones.sets.size() - 1);
       const double P = mcfg.zones.sets[set].protective_m;
