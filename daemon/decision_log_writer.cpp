@@ -1,4 +1,5 @@
 #include "daemon/decision_log_writer.hpp"
+#include "daemon/realtime.hpp"
 
 #include <fcntl.h>
 #include <unistd.h>
@@ -39,6 +40,7 @@ Expected<std::unique_ptr<DecisionLogWriter>, std::string> DecisionLogWriter::ope
   w->buf_.reserve(256 * 1024);
   DecisionLogWriter* self = w.get();
   w->writer_ = std::thread([self] { self->run(); });
+  set_thread_name(w->writer_, "sd-decisionlog");
   return w;
 }
 

@@ -1,4 +1,5 @@
 #include "daemon/demo_recorder.hpp"
+#include "daemon/realtime.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -37,6 +38,7 @@ Expected<std::unique_ptr<DemoRecorder>, std::string> DemoRecorder::open(const st
   r->samples_.reserve(1 << 16);
   DemoRecorder* self = r.get();
   r->writer_ = std::thread([self] { self->run(); });
+  set_thread_name(r->writer_, "sd-demo-rec");
   return r;
 }
 

@@ -1,4 +1,5 @@
 #include "daemon/incident_writer.hpp"
+#include "daemon/realtime.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -109,6 +110,7 @@ Expected<std::unique_ptr<IncidentWriter>, std::string> IncidentWriter::open(cons
   w->rec_ = std::move(*rec);
   IncidentWriter* self = w.get();
   w->writer_ = std::thread([self] { self->run(); });
+  set_thread_name(w->writer_, "sd-incident");
   return w;
 }
 

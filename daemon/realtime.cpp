@@ -45,6 +45,10 @@ Expected<void, std::string> set_cpu_affinity(const std::vector<int>& cpus) {
   return {};
 }
 
+void set_thread_name(std::thread& thread, const char* name) noexcept {
+  (void)::pthread_setname_np(thread.native_handle(), name);
+}
+
 Expected<int, std::string> block_signals_to_fd() {
   sigset_t set;
   sigemptyset(&set);

@@ -18,6 +18,10 @@ namespace safetyd::daemon {
 // Pins the calling thread to `cpus` (must be non-empty).
 [[nodiscard]] Expected<void, std::string> set_cpu_affinity(const std::vector<int>& cpus);
 
+// Names a thread for top -H, perf and /proc/PID/task/*/comm (at most 15 characters). Diagnostic only: a refusal
+// is ignored.
+void set_thread_name(std::thread& thread, const char* name) noexcept;
+
 // Blocks SIGTERM, SIGINT and SIGHUP in the calling thread (do it before any thread starts, so that every thread
 // inherits the mask) and returns a signalfd that reports them.
 [[nodiscard]] Expected<int, std::string> block_signals_to_fd();

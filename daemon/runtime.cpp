@@ -331,6 +331,8 @@ RunResult Runtime::run() {
 
   output_thread_ = std::thread([this] { output_main(); });
   pipeline_thread_ = std::thread([this] { pipeline_main(); });
+  set_thread_name(output_thread_, "sd-output");
+  set_thread_name(pipeline_thread_, "sd-pipeline");
 
   WatchdogGate gate(beats_, opt_.stall_limit, started_);
   const std::optional<Duration> wd_period = notifier_.watchdog_period();

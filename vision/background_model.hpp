@@ -121,20 +121,21 @@ struct BackgroundParams {
   // until a person of either state's colour falls inside k sigma. Instead, a learnable sample outside k sigma
   // of mode 1 feeds a second Gaussian, and a pixel inside k sigma of mode 2 is background once that mode has
   // evidence >= second_mode_background. Evidence counter per mode: + second_mode_step per matching learnable
-  // update, - 1 every 4th update of the row, capped. With the defaults a state matched in two learnable updates
-  // (0.27 s at 30 fps, stride 4) is background; one seen in fewer than 1/32 of the updates fades, and one no
-  // longer seen is forgotten after (cap - background) * 4 updates (about 26 s). When mode 2 has more evidence
-  // than mode 1 they swap. A sample outside both modes seeds a new mode 2 in place of one without background
-  // evidence, else it updates mode 1 as the one-mode model does (drift, a third state). Only learnable samples
-  // count, never the caller's hard protection (people's tracks, the robot): a person standing still never
-  // becomes a mode. 0 step disables (one Gaussian, the paper's model), the default. Session 8 turned it on (F rose
-  // in the 8 short scenarios and on Wallflower WavingTrees, 0.894 -> 0.970), session 9 turned it off again: in the
-  // soak's generated crowd scenes (8 people waiting at the room's edge, camera faults, 150-300 s) people are lost
-  // into the second mode (person_frame_recall 0.994 -> 0.894 in one scene, one person 1.0 -> 0.645).
-  // docs/performance.md "Second mode off again". Off until it is understood; 8 is the tested experimental value
-  // (safety-eval --second-mode-step). (The missed stop of the 300 s ASan soak that led there happens with 0 too:
-  // docs/safety.md, known hazard.)
-  int second_mode_step = 0;
+  // update, - 1 every 4th update of the row, capped. When mode 2 has more evidence than mode 1 they swap. A
+  // sample outside both modes seeds a new mode 2 in place of one without background evidence, else it updates
+  // mode 1 as the one-mode model does (drift, a third state). Only learnable samples count, never the caller's
+  // hard protection (people's tracks, the robot): a person standing still never becomes a mode.
+  // A state seen in a share q of a pixel's updates gains step * q - 1/4 per update, so it becomes background only
+  // when q > 1 / (4 step), and at the earliest after background / (step - 1/4) matching updates in a row. With
+  // step 1 (the default): q > 1/4, and at least 22 updates (2.9 s at 30 fps, stride 4; 8.5 s for a state seen half
+  // the time), which a branch's states reach and a person walking past a pixel does not. History: step 8 (q >
+  // 1/32, 2 updates = 0.27 s) raised F in the 8 bundled scenarios and on Wallflower WavingTrees (0.894 -> 0.970)
+  // but learnt people in the soak's generated crowd scenes from the few pixels the detection missed
+  // (person_frame_recall 0.994 -> 0.918, sessions 8-10), so it was off (0, the paper's one Gaussian). Session 11,
+  // one binary, seed-3 / seed-5 crowd scenes: step 4 0.9856 / -, step 2 0.9939 / 0.9995, step 1 0.9992 / 0.9995,
+  // off 0.9939 / 0.9939; Wallflower F step 1 0.950, MOG2 0.939 (docs/performance.md "Second mode at step 1").
+  // 0 disables. safety-eval --second-mode-step overrides it for experiments.
+  int second_mode_step = 1;
   int second_mode_background = 16;
   int second_mode_cap = 64;
   // sigma of a freshly seeded mode 2: a state seen once has an unknown spread (moving leaves vary within one

@@ -1,5 +1,7 @@
 #include "drivers/camera/sim_source.hpp"
 
+#include <pthread.h>
+
 namespace safetyd::drivers {
 
 SimStereoSource::SimStereoSource(sim::Simulator& simulator, ReplayTiming timing) : sim_(&simulator), timing_(timing) {
@@ -49,6 +51,7 @@ Expected<void, CameraErrc> SimStereoSource::read_one(std::array<CameraFrame, 2>&
 ThreadedSimStereoSource::ThreadedSimStereoSource(sim::Simulator& simulator, ReplayTiming timing, Duration timeout)
     : inner_(simulator, timing), paced_(timing.pace), timeout_(timeout) {
   thread_ = std::thread([this] { run(); });
+  (void)::pthread_setname_np(thread_.native_handle(), "sd-sim-render");  // for top -H and perf; diagnostic only
 }
 
 ThreadedSimStereoSource::~ThreadedSimStereoSource() {

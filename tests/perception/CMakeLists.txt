@@ -21,3 +21,9 @@ if(TARGET safety-eval)
                    ${CMAKE_CURRENT_BINARY_DIR}/crowd-recall)
   set_tests_properties(perception.crowd_recall PROPERTIES LABELS integration TIMEOUT 1200)
 endif()
+# Real frames (label realdata): our F on Wallflower WavingTrees frame 247 against OpenCV MOG2's in the same run.
+if(TARGET safety-eval)
+  add_test(NAME perception.wallflower_vs_mog2
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/wallflower_vs_mog2.sh $<TARGET_FILE:safety-eval> ${SAFETYD_ROOT})
+  set_tests_properties(perception.wallflower_vs_mog2 PROPERTIES LABELS realdata TIMEOUT 600 SKIP_RETURN_CODE 77)
+endif()

@@ -235,6 +235,7 @@ TEST(BackgroundModel, SlowFramesLearnNoFasterThanAtTheNominalFrameRate) {
     p.build_duration_s = 0.5;
     p.update_row_stride = 1;
     p.nominal_frame_interval_s = nominal ? interval : 0.0;
+    p.second_mode_step = 0;  // the one-Gaussian's learning rate (a second mode counts updates, not time)
     BackgroundModel m = make(p, size);
     cv::Mat1b out;
     const cv::Mat3b bg(size, cv::Vec3b(80, 90, 100));
@@ -539,7 +540,10 @@ TEST(BackgroundModel, StridedUpdateKeepsTheTimeConstant) {
 // sigma_max 40: k sigma = 120 covers the whole range, so a target of value 110 (between the states) is inside it
 // and missed. With the second mode each state keeps its own narrow Gaussian (sensor noise 1.5 here): A and B are
 // background, 110 is 50 grey levels from either state (over 8 sigma even at the seed sigma 10) and foreground.
-// Width 40 exercises the 16-pixel vector path and the scalar tail.
+// Width 40 exercises the 16-pixel vector path and the scalar tail. At the default step 1 a state seen half the
+// time gains 1/4 per update on average, so it is background after 64 updates (8.5 s at stride 4) on average; 40 s
+// (300 updates per pixel) leaves each pixel's random share of the states no room to stay below that. (With 20 s,
+// 3 of the 576 waving pixels were still short of it.)
 TEST(BackgroundModel, SecondModeSeparatesABimodalPixelFromATargetBetweenItsStates) {
   const cv::Size size(40, 24);
   const cv::Rect waving(16, 0, 24, 24), still(0, 0, 16, 24);
@@ -547,7 +551,7 @@ TEST(BackgroundModel, SecondModeSeparatesABimodalPixelFromATargetBetweenItsState
   for (const bool second_mode : {true, false}) {
     BackgroundParams p;
     p.build_duration_s = 0.5;
-    p.second_mode_step = second_mode ? 8 : 0;
+    if (!second_mode) p.second_mode_step = 0;  // else the default
     BackgroundModel m = make(p, size);
     cv::Mat1b out;
     std::mt19937 rng(11);
@@ -556,7 +560,7 @@ TEST(BackgroundModel, SecondModeSeparatesABimodalPixelFromATargetBetweenItsState
     cv::Mat1b state(size, static_cast<std::uint8_t>(0));
     cv::Mat3b f(size);
     int frame = 0, global_changes = 0;
-    for (; frame < 30 * 20; ++frame) {  // 20 s of waving, learning everywhere
+    for (; frame < 30 * 40; ++frame) {  // 40 s of waving, learning everywhere
       for (int y = 0; y < size.height; ++y)
         for (int x = 0; x < size.width; ++x) {
           if (waving.contains({x, y}) && flip(rng)) state(y, x) = static_cast<std::uint8_t>(1 - state(y, x));
@@ -593,7 +597,7 @@ TEST(BackgroundModel, StandingTargetNeverBecomesASecondMode) {
   const cv::Size size(48, 32);
   BackgroundParams p;
   p.build_duration_s = 0.5;
-  p.second_mode_step = 8;
+  ASSERT_GT(p.second_mode_step, 0);  // the default has the second mode
   const cv::Rect target(12, 8, 16, 16);
   for (const std::uint8_t protect : {std::uint8_t{255}, std::uint8_t{128}, std::uint8_t{0}}) {
     BackgroundModel m = make(p, size);
@@ -616,6 +620,38 @@ TEST(BackgroundModel, StandingTargetNeverBecomesASecondMode) {
       EXPECT_EQ(cv::countNonZero(out), target.area());
     } else {
       EXPECT_EQ(cv::countNonZero(out(target)), 0);
+    }
+  }
+}
+
+// A person walking past pixels the detection missed (no protection: learnable) is not learnt as a second mode.
+// By the rule in BackgroundParams (evidence + step per matching update, - 1/4 per update on average, background at
+// 16), a state becomes background after at least 16 / (step - 1/4) matching updates: 22 at the default step 1,
+// 88 frames at row stride 4. Here the target colour stays 45 frames (1.5 s, 11-12 updates per row), leaves for
+// 30 frames and comes back (the next person in the same clothes, or the same one turning back): it must be
+// foreground again in every pixel. At step 8 (3 updates) the same walk is learnt, which the test also shows.
+TEST(BackgroundModel, PasserByIsNotLearntAsASecondMode) {
+  const cv::Size size(48, 32);
+  const cv::Rect target(12, 8, 16, 16);
+  for (const int step : {BackgroundParams{}.second_mode_step, 8}) {
+    BackgroundParams p;
+    p.build_duration_s = 0.5;
+    p.second_mode_step = step;
+    BackgroundModel m = make(p, size);
+    cv::Mat1b out;
+    const cv::Mat3b bg(size, cv::Vec3b(90, 100, 110));
+    cv::Mat3b f = bg.clone();
+    f(target).setTo(cv::Vec3b(40, 45, 50));
+    int frame = 0;
+    for (; frame < 30 * 20; ++frame) ASSERT_TRUE(m.process(bg, frame_time(frame), {}, out));  // mode 1 mature
+    for (int i = 0; i < 45; ++i, ++frame) ASSERT_TRUE(m.process(f, frame_time(frame), {}, out));
+    for (int i = 0; i < 30; ++i, ++frame) ASSERT_TRUE(m.process(bg, frame_time(frame), {}, out));
+    EXPECT_EQ(cv::countNonZero(out), 0) << "step " << step;  // the background is still the background
+    ASSERT_TRUE(m.process(f, frame_time(frame), {}, out));
+    if (step == BackgroundParams{}.second_mode_step) {
+      EXPECT_EQ(cv::countNonZero(out(target)), target.area()) << "step " << step;
+    } else {
+      EXPECT_LT(cv::countNonZero(out(target)), target.area() / 2) << "step " << step;
     }
   }
 }
