@@ -127,15 +127,18 @@ struct BackgroundParams {
   // hard protection (people's tracks, the robot): a person standing still never becomes a mode.
   // A state seen in a share q of a pixel's updates gains step * q - 1/4 per update, so it becomes background only
   // when q > 1 / (4 step), and at the earliest after background / (step - 1/4) matching updates in a row. With
-  // step 1 (the default): q > 1/4, and at least 22 updates (2.9 s at 30 fps, stride 4; 8.5 s for a state seen half
-  // the time), which a branch's states reach and a person walking past a pixel does not. History: step 8 (q >
-  // 1/32, 2 updates = 0.27 s) raised F in the 8 bundled scenarios and on Wallflower WavingTrees (0.894 -> 0.970)
-  // but learnt people in the soak's generated crowd scenes from the few pixels the detection missed
+  // step 2 (the default): q > 1/8, and at least 10 updates (1.3 s at 30 fps, stride 4; 2.8 s for a state seen
+  // half the time), which a branch's states reach and a person walking past a pixel does not. History: step 8
+  // (q > 1/32, 3 updates = 0.4 s) raised F in the 8 bundled scenarios and on Wallflower WavingTrees (0.894 ->
+  // 0.970) but learnt people in the soak's generated crowd scenes from the few pixels the detection missed
   // (person_frame_recall 0.994 -> 0.918, sessions 8-10), so it was off (0, the paper's one Gaussian). Session 11,
-  // one binary, seed-3 / seed-5 crowd scenes: step 4 0.9856 / -, step 2 0.9939 / 0.9995, step 1 0.9992 / 0.9995,
-  // off 0.9939 / 0.9939; Wallflower F step 1 0.950, MOG2 0.939 (docs/performance.md "Second mode at step 1").
+  // one binary (docs/performance.md "Second mode at step 2"), crowd scenes seed 3 / seed 5: off 0.9939 / 0.9939,
+  // step 1 0.9992 / 0.9995, step 2 0.9939 / 0.9995, step 4 0.9856 / -; Wallflower F 0.950 / 0.960 / 0.963 at step
+  // 1 / 2 / 4 (MOG2 0.939). Step 1 (mode 1 follows fewer changes) cost precision in the bundled scenarios (two_crossing
+  // F 0.924 -> 0.901); step 2 is at or above the one-mode F in all but present_at_start (0.975 -> 0.971) and
+  // light_switch (0.931 -> 0.930).
   // 0 disables. safety-eval --second-mode-step overrides it for experiments.
-  int second_mode_step = 1;
+  int second_mode_step = 2;
   int second_mode_background = 16;
   int second_mode_cap = 64;
   // sigma of a freshly seeded mode 2: a state seen once has an unknown spread (moving leaves vary within one

@@ -540,10 +540,10 @@ TEST(BackgroundModel, StridedUpdateKeepsTheTimeConstant) {
 // sigma_max 40: k sigma = 120 covers the whole range, so a target of value 110 (between the states) is inside it
 // and missed. With the second mode each state keeps its own narrow Gaussian (sensor noise 1.5 here): A and B are
 // background, 110 is 50 grey levels from either state (over 8 sigma even at the seed sigma 10) and foreground.
-// Width 40 exercises the 16-pixel vector path and the scalar tail. At the default step 1 a state seen half the
-// time gains 1/4 per update on average, so it is background after 64 updates (8.5 s at stride 4) on average; 40 s
-// (300 updates per pixel) leaves each pixel's random share of the states no room to stay below that. (With 20 s,
-// 3 of the 576 waving pixels were still short of it.)
+// Width 40 exercises the 16-pixel vector path and the scalar tail. At the default step 2 a state seen half the
+// time gains 3/4 per update on average, so it is background after 22 updates (2.8 s at stride 4) on average; 40 s
+// (300 updates per pixel) leaves each pixel's random share of the states no room to stay below that. (With 20 s
+// at step 1, 3 of the 576 waving pixels were still short of it.)
 TEST(BackgroundModel, SecondModeSeparatesABimodalPixelFromATargetBetweenItsStates) {
   const cv::Size size(40, 24);
   const cv::Rect waving(16, 0, 24, 24), still(0, 0, 16, 24);
@@ -626,9 +626,9 @@ TEST(BackgroundModel, StandingTargetNeverBecomesASecondMode) {
 
 // A person walking past pixels the detection missed (no protection: learnable) is not learnt as a second mode.
 // By the rule in BackgroundParams (evidence + step per matching update, - 1/4 per update on average, background at
-// 16), a state becomes background after at least 16 / (step - 1/4) matching updates: 22 at the default step 1,
-// 88 frames at row stride 4. Here the target colour stays 45 frames (1.5 s, 11-12 updates per row), leaves for
-// 30 frames and comes back (the next person in the same clothes, or the same one turning back): it must be
+// 16), a state becomes background after at least 16 / (step - 1/4) matching updates: 10 at the default step 2,
+// 40 frames at row stride 4. Here the target colour stays 24 frames (0.8 s, 6 updates per row), leaves for 30
+// frames and comes back (the next person in the same clothes, or the same one turning back): it must be
 // foreground again in every pixel. At step 8 (3 updates) the same walk is learnt, which the test also shows.
 TEST(BackgroundModel, PasserByIsNotLearntAsASecondMode) {
   const cv::Size size(48, 32);
@@ -644,7 +644,7 @@ TEST(BackgroundModel, PasserByIsNotLearntAsASecondMode) {
     f(target).setTo(cv::Vec3b(40, 45, 50));
     int frame = 0;
     for (; frame < 30 * 20; ++frame) ASSERT_TRUE(m.process(bg, frame_time(frame), {}, out));  // mode 1 mature
-    for (int i = 0; i < 45; ++i, ++frame) ASSERT_TRUE(m.process(f, frame_time(frame), {}, out));
+    for (int i = 0; i < 24; ++i, ++frame) ASSERT_TRUE(m.process(f, frame_time(frame), {}, out));
     for (int i = 0; i < 30; ++i, ++frame) ASSERT_TRUE(m.process(bg, frame_time(frame), {}, out));
     EXPECT_EQ(cv::countNonZero(out), 0) << "step " << step;  // the background is still the background
     ASSERT_TRUE(m.process(f, frame_time(frame), {}, out));
