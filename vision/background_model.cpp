@@ -325,6 +325,16 @@ void process_row(int width, const std::uint8_t* img, std::uint8_t* prev, std::ui
                    mode_cap = v_setall_u8(c.mode_cap);
   const v_float32x4 k2v = v_setall_f32(c.k2);
   alignas(16) std::uint8_t tmp[48], tmp_f[48], tmp_r[48], lanes[16];
+  v_uint8x16 n_bg = zero, n_changed = zero, n_changed_all = zero, n_fg = zero;  // per-lane counts, < 256
+  int blocks = 0;
+  const auto flush_counts = [&] {
+    r.background += v_reduce_sum(n_bg);
+    r.changed += v_reduce_sum(n_changed);
+    r.changed_all += v_reduce_sum(n_changed_all);
+    r.foreground += v_reduce_sum(n_fg);
+    n_bg = n_changed = n_changed_all = n_fg = zero;
+    blocks = 0;
+  };
   for (; x + 16 <= width; x += 16) {
     const std::size_t px = static_cast<std::size_t>(x);
     const v_uint8x16 vmask = v_load(valid + px);
@@ -349,8 +359,10 @@ void process_row(int width, const std::uint8_t* img, std::uint8_t* prev, std::ui
     v_uint8x16 bimodal = zero;  // an established mode 2: a jump between the modes is no change
     if (modes) {
       const v_uint8x16 e2 = v_load(md.ev2 + px);
-      v_store(md.ev1 + px, v_load(md.ev1 + px) - decay);  // u8 subtraction saturates at 0
-      v_store(md.ev2 + px, e2 - decay);
+      if (c.decay_flicker) {  // u8 subtraction saturates at 0; on other updates the counters stay
+        v_store(md.ev1 + px, v_load(md.ev1 + px) - decay);
+        v_store(md.ev2 + px, e2 - decay);
+      }
       bimodal = model_ok & (e2 >= mode_bg);
       // Outside mode 1 but inside an established mode 2: background. Tested lane by lane where it applies.
       const v_uint8x16 cand = outside1 & bimodal;
@@ -378,11 +390,13 @@ void process_row(int width, const std::uint8_t* img, std::uint8_t* prev, std::ui
       learn = learn & (g | ((nu < hard) & ~(dyn > fl)));
     }
     const int fg_bits = v_signmask(fg);
-    r.background += static_cast<std::uint32_t>(__builtin_popcount(static_cast<unsigned>(v_signmask(g))));
-    r.changed += static_cast<std::uint32_t>(__builtin_popcount(static_cast<unsigned>(v_signmask(changed & g))));
-    r.changed_all += static_cast<std::uint32_t>(__builtin_popcount(static_cast<unsigned>(v_signmask(changed))));
+    // Counted in u8 lanes and summed every 255 blocks: without -mpopcnt each __builtin_popcount is a libgcc call.
+    n_bg = n_bg + (g & one);
+    n_changed = n_changed + (changed & g & one);
+    n_changed_all = n_changed_all + (changed & one);
+    n_fg = n_fg + (fg & one);
+    if (++blocks == 255) flush_counts();
     if (fg_bits != 0) {
-      r.foreground += static_cast<std::uint32_t>(__builtin_popcount(static_cast<unsigned>(fg_bits)));
       if (r.col_min < 0) r.col_min = x + __builtin_ctz(static_cast<unsigned>(fg_bits));
       r.col_max = x + 31 - __builtin_clz(static_cast<unsigned>(fg_bits));
     }
@@ -421,6 +435,7 @@ void process_row(int width, const std::uint8_t* img, std::uint8_t* prev, std::ui
       }
     }
   }
+  flush_counts();
 #endif
   row_scalar(x, width, img, prev, m8, t8, d8, valid, noupd, out, flicker, fl_floor, state, age, mu, var, md, c, r);
 }
