@@ -126,19 +126,19 @@ struct BackgroundParams {
   // mode 1 as the one-mode model does (drift, a third state). Only learnable samples count, never the caller's
   // hard protection (people's tracks, the robot): a person standing still never becomes a mode.
   // A state seen in a share q of a pixel's updates gains step * q - 1/4 per update, so it becomes background only
-  // when q > 1 / (4 step), and at the earliest after background / (step - 1/4) matching updates in a row. With
-  // step 2 (the default): q > 1/8, and at least 10 updates (1.3 s at 30 fps, stride 4; 2.8 s for a state seen
-  // half the time), which a branch's states reach and a person walking past a pixel does not. History: step 8
-  // (q > 1/32, 3 updates = 0.4 s) raised F in the 8 bundled scenarios and on Wallflower WavingTrees (0.894 ->
-  // 0.970) but learnt people in the soak's generated crowd scenes from the few pixels the detection missed
-  // (person_frame_recall 0.994 -> 0.918, sessions 8-10), so it was off (0, the paper's one Gaussian). Session 11,
-  // one binary (docs/performance.md "Second mode at step 2"), crowd scenes seed 3 / seed 5: off 0.9939 / 0.9939,
-  // step 1 0.9992 / 0.9995, step 2 0.9939 / 0.9995, step 4 0.9856 / -; Wallflower F 0.950 / 0.960 / 0.963 at step
-  // 1 / 2 / 4 (MOG2 0.939). Step 1 (mode 1 follows fewer changes) cost precision in the bundled scenarios (two_crossing
-  // F 0.924 -> 0.901); step 2 is at or above the one-mode F in all but present_at_start (0.975 -> 0.971) and
-  // light_switch (0.931 -> 0.930).
-  // 0 disables. safety-eval --second-mode-step overrides it for experiments.
-  int second_mode_step = 2;
+  // when q > 1 / (4 step), and at the earliest after background / (step - 1/4) matching updates in a row: at step 2
+  // q > 1/8 and 10 updates (1.3 s at 30 fps, stride 4), at step 8 q > 1/32 and 3 updates (0.4 s).
+  // History: step 8 raised F in the bundled scenarios and on Wallflower WavingTrees (0.894 -> 0.970) but learnt
+  // people in the soak's crowd scenes from the few pixels the detection missed (person_frame_recall 0.994 ->
+  // 0.918, sessions 8-10). Session 11 measured step 2 (docs/performance.md "Second mode at step 2"): crowd
+  // recall kept (0.9939 / 0.9995), Wallflower 0.960 against MOG2's 0.939, bundled F kept; but a person standing
+  // still near the robot from the first frame (PersonChainScenario.PersonPresentFromTheFirstFrameIsFoundWithThe-
+  // Reference) lost the body part nearest the robot after 1.9 s: the pixels the detection missed there became a
+  // mode in 10 updates, where the one-Gaussian drift needs the time constant, and the lower bound rose 0.15-0.32 m
+  // above the truth (the dangerous side). A second state must also be told from a state that replaced the first
+  // (mode 1 no longer seen), which the counters here do not do. So it stays off (0, the paper's one Gaussian);
+  // safety-eval --second-mode-step sets it for experiments.
+  int second_mode_step = 0;
   int second_mode_background = 16;
   int second_mode_cap = 64;
   // sigma of a freshly seeded mode 2: a state seen once has an unknown spread (moving leaves vary within one

@@ -540,8 +540,8 @@ TEST(BackgroundModel, StridedUpdateKeepsTheTimeConstant) {
 // sigma_max 40: k sigma = 120 covers the whole range, so a target of value 110 (between the states) is inside it
 // and missed. With the second mode each state keeps its own narrow Gaussian (sensor noise 1.5 here): A and B are
 // background, 110 is 50 grey levels from either state (over 8 sigma even at the seed sigma 10) and foreground.
-// Width 40 exercises the 16-pixel vector path and the scalar tail. At the default step 2 a state seen half the
-// time gains 3/4 per update on average, so it is background after 22 updates (2.8 s at stride 4) on average; 40 s
+// Width 40 exercises the 16-pixel vector path and the scalar tail. A state seen half the
+// time gains 3/4 per update on average at step 2, so it is background after 22 updates (2.8 s at stride 4); 40 s
 // (300 updates per pixel) leaves each pixel's random share of the states no room to stay below that. (With 20 s
 // at step 1, 3 of the 576 waving pixels were still short of it.)
 TEST(BackgroundModel, SecondModeSeparatesABimodalPixelFromATargetBetweenItsStates) {
@@ -551,7 +551,7 @@ TEST(BackgroundModel, SecondModeSeparatesABimodalPixelFromATargetBetweenItsState
   for (const bool second_mode : {true, false}) {
     BackgroundParams p;
     p.build_duration_s = 0.5;
-    if (!second_mode) p.second_mode_step = 0;  // else the default
+    p.second_mode_step = second_mode ? 2 : 0;  // 2: the measured experimental setting (off by default)
     BackgroundModel m = make(p, size);
     cv::Mat1b out;
     std::mt19937 rng(11);
@@ -597,7 +597,7 @@ TEST(BackgroundModel, StandingTargetNeverBecomesASecondMode) {
   const cv::Size size(48, 32);
   BackgroundParams p;
   p.build_duration_s = 0.5;
-  ASSERT_GT(p.second_mode_step, 0);  // the default has the second mode
+  p.second_mode_step = 2;  // the measured experimental setting (off by default)
   const cv::Rect target(12, 8, 16, 16);
   for (const std::uint8_t protect : {std::uint8_t{255}, std::uint8_t{128}, std::uint8_t{0}}) {
     BackgroundModel m = make(p, size);
@@ -626,14 +626,14 @@ TEST(BackgroundModel, StandingTargetNeverBecomesASecondMode) {
 
 // A person walking past pixels the detection missed (no protection: learnable) is not learnt as a second mode.
 // By the rule in BackgroundParams (evidence + step per matching update, - 1/4 per update on average, background at
-// 16), a state becomes background after at least 16 / (step - 1/4) matching updates: 10 at the default step 2,
+// 16), a state becomes background after at least 16 / (step - 1/4) matching updates: 10 at step 2,
 // 40 frames at row stride 4. Here the target colour stays 24 frames (0.8 s, 6 updates per row), leaves for 30
 // frames and comes back (the next person in the same clothes, or the same one turning back): it must be
 // foreground again in every pixel. At step 8 (3 updates) the same walk is learnt, which the test also shows.
 TEST(BackgroundModel, PasserByIsNotLearntAsASecondMode) {
   const cv::Size size(48, 32);
   const cv::Rect target(12, 8, 16, 16);
-  for (const int step : {BackgroundParams{}.second_mode_step, 8}) {
+  for (const int step : {2, 8}) {
     BackgroundParams p;
     p.build_duration_s = 0.5;
     p.second_mode_step = step;
@@ -648,7 +648,7 @@ TEST(BackgroundModel, PasserByIsNotLearntAsASecondMode) {
     for (int i = 0; i < 30; ++i, ++frame) ASSERT_TRUE(m.process(bg, frame_time(frame), {}, out));
     EXPECT_EQ(cv::countNonZero(out), 0) << "step " << step;  // the background is still the background
     ASSERT_TRUE(m.process(f, frame_time(frame), {}, out));
-    if (step == BackgroundParams{}.second_mode_step) {
+    if (step == 2) {
       EXPECT_EQ(cv::countNonZero(out(target)), target.area()) << "step " << step;
     } else {
       EXPECT_LT(cv::countNonZero(out(target)), target.area() / 2) << "step " << step;
