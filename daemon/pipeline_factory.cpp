@@ -427,6 +427,7 @@ Expected<std::unique_ptr<Pipeline>, std::string> make_pipeline(const config::Dae
       timing.clock = &clock;
       timing.time_scale = c.sim_time_scale;
       auto source = std::make_unique<drivers::ThreadedSimStereoSource>(*simulator, timing, cfg.diagnostics.camera_timeout);
+      set_thread_name(source->render_thread(), "sd-sim-render");
       if (c.sim_render_fifo_priority > 0) {
         // The simulated cameras, like real ones, must not be delayed by the host's other work (soaks).
         if (auto r = set_fifo_priority(source->render_thread(), c.sim_render_fifo_priority); !r)

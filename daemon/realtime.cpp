@@ -45,8 +45,8 @@ Expected<void, std::string> set_cpu_affinity(const std::vector<int>& cpus) {
   return {};
 }
 
-void set_thread_name(std::thread& thread, const char* name) noexcept {
-  (void)::pthread_setname_np(thread.native_handle(), name);
+void set_thread_name(std::thread::native_handle_type thread, const char* name) noexcept {
+  (void)::pthread_setname_np(thread, name);
 }
 
 Expected<int, std::string> block_signals_to_fd() {

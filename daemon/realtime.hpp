@@ -20,7 +20,10 @@ namespace safetyd::daemon {
 
 // Names a thread for top -H, perf and /proc/PID/task/*/comm (at most 15 characters). Diagnostic only: a refusal
 // is ignored.
-void set_thread_name(std::thread& thread, const char* name) noexcept;
+void set_thread_name(std::thread::native_handle_type thread, const char* name) noexcept;
+inline void set_thread_name(std::thread& thread, const char* name) noexcept {
+  set_thread_name(thread.native_handle(), name);
+}
 
 // Blocks SIGTERM, SIGINT and SIGHUP in the calling thread (do it before any thread starts, so that every thread
 // inherits the mask) and returns a signalfd that reports them.

@@ -128,16 +128,12 @@ struct BackgroundParams {
   // A state seen in a share q of a pixel's updates gains step * q - 1/4 per update, so it becomes background only
   // when q > 1 / (4 step), and at the earliest after background / (step - 1/4) matching updates in a row: at step 2
   // q > 1/8 and 10 updates (1.3 s at 30 fps, stride 4), at step 8 q > 1/32 and 3 updates (0.4 s).
-  // History: step 8 raised F in the bundled scenarios and on Wallflower WavingTrees (0.894 -> 0.970) but learnt
-  // people in the soak's crowd scenes from the few pixels the detection missed (person_frame_recall 0.994 ->
-  // 0.918, sessions 8-10). Session 11 measured step 2 (docs/performance.md "Second mode at step 2"): crowd
-  // recall kept (0.9939 / 0.9995), Wallflower 0.960 against MOG2's 0.939, bundled F kept; but a person standing
-  // still near the robot from the first frame (PersonChainScenario.PersonPresentFromTheFirstFrameIsFoundWithThe-
-  // Reference) lost the body part nearest the robot after 1.9 s: the pixels the detection missed there became a
-  // mode in 10 updates, where the one-Gaussian drift needs the time constant, and the lower bound rose 0.15-0.32 m
-  // above the truth (the dangerous side). A second state must also be told from a state that replaced the first
-  // (mode 1 no longer seen), which the counters here do not do. So it stays off (0, the paper's one Gaussian);
-  // safety-eval --second-mode-step sets it for experiments.
+  // Off (0, the paper's one Gaussian): step 8 learnt people in the soak's crowd scenes (sessions 8-10); step 2
+  // beats MOG2 on Wallflower (0.960 vs 0.939) but let a person standing near the robot lose their nearest body
+  // part after 1.9 s (PersonChainScenario.PersonPresentFromTheFirstFrameIsFoundWithTheReference, lower bound up to
+  // 0.32 m above the truth): a state that replaced the first (mode 1 no longer seen) is not told from a second
+  // state, so missed pixels of a standing person become a mode in 10 updates. docs/performance.md "Second mode
+  // at step 2". safety-eval --second-mode-step sets it for experiments.
   int second_mode_step = 0;
   int second_mode_background = 16;
   int second_mode_cap = 64;

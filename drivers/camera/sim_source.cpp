@@ -1,7 +1,5 @@
 #include "drivers/camera/sim_source.hpp"
 
-#include <pthread.h>
-
 namespace safetyd::drivers {
 
 SimStereoSource::SimStereoSource(sim::Simulator& simulator, ReplayTiming timing) : sim_(&simulator), timing_(timing) {
@@ -51,7 +49,6 @@ Expected<void, CameraErrc> SimStereoSource::read_one(std::array<CameraFrame, 2>&
 ThreadedSimStereoSource::ThreadedSimStereoSource(sim::Simulator& simulator, ReplayTiming timing, Duration timeout)
     : inner_(simulator, timing), paced_(timing.pace), timeout_(timeout) {
   thread_ = std::thread([this] { run(); });
-  (void)::pthread_setname_np(thread_.native_handle(), "sd-sim-render");  // for top -H and perf; diagnostic only
 }
 
 ThreadedSimStereoSource::~ThreadedSimStereoSource() {
