@@ -35,6 +35,9 @@ bool BackgroundParams::valid() const noexcept {
          mature_updates <= 255 && second_mode_step >= 0 && second_mode_step <= 255 &&
          (second_mode_step == 0 || (second_mode_background >= 1 && second_mode_cap >= second_mode_background &&
                                     second_mode_cap >= second_mode_step && second_mode_cap <= 255 &&
+                                   second_mode_recent >= 1 && second_mode_recent <= 255 &&
+                                   std::isfinite(second_mode_separation) && second_mode_separation >= 0.0 &&
+                                   second_mode_separation <= 4.0 &&
                                     std::isfinite(second_mode_sigma_init) && second_mode_sigma_init >= sigma_floor &&
                                     second_mode_sigma_init <= sigma_max));
 }
@@ -68,6 +71,8 @@ struct PassConstants {
   float var2_init = 0.f;    // second_mode_sigma_init^2
   float k2 = 0.f;           // k^2: mode 2 is tested on squared differences
   std::uint8_t mode_step = 0, mode_bg = 0, mode_cap = 0;  // second mode (step 0: off)
+  std::uint8_t mode_recent = 0;  // second_mode_recent: row updates a sight of mode 1 keeps mode 2 usable
+  float sep2 = 0.f;              // (second_mode_separation k)^2: modes closer than this are one state
 };
 
 // Row pointers of the second mode.
@@ -76,6 +81,7 @@ struct ModeRow {
   float* var2 = nullptr;
   std::uint8_t* ev1 = nullptr;
   std::uint8_t* ev2 = nullptr;
+  std::uint8_t* seen1 = nullptr;  // row updates left in which mode 1 counts as recently seen (0: not)
 };
 
 struct RowResult {
@@ -124,19 +130,42 @@ inline bool inside_mode(const std::uint8_t* x, const float* mu, const float* var
   return true;
 }
 
+// Whether a state of mean m2 and variance v2 is a state of its own beside mode 1 (mu, var): in some channel
+// its mean lies beyond separation k (sigma1 + sigma2) of mode 1's. A colour at mode 1's threshold (a person
+// close to the background, seen in and out of k sigma by noise) is one state, never a second mode.
+inline bool separated(const float* mu, const float* var, const float* m2, const float* v2,
+                      const PassConstants& c) noexcept {
+  for (std::size_t ch = 0; ch < 3; ++ch) {
+    const float d = m2[ch] - mu[ch];
+    const float s = std::sqrt(var[ch]) + std::sqrt(v2[ch]);
+    if (d * d > c.sep2 * s * s) return true;
+  }
+  return false;
+}
+
 inline std::uint8_t add_evidence(std::uint8_t e, const PassConstants& c) noexcept {
   return static_cast<std::uint8_t>(std::min(int{c.mode_cap}, e + int{c.mode_step}));
 }
 
 // A learnable sample outside k sigma of mode 1 (3 channels at x; mu, var, m8, t8, d8, mu2, var2 of the pixel).
-// It feeds mode 2 when it matches it, else seeds a new mode 2 in place of one without background evidence;
-// only when mode 2 is established and the sample matches neither does mode 1 follow it (the one-mode update:
-// a drift beyond k sigma, or a third state).
+// While mode 1 was seen recently (seen1 > 0: the pixel alternates) it feeds mode 2 when it matches it, else seeds
+// a new mode 2 in place of one without background evidence; only when mode 2 is established and the sample
+// matches neither does mode 1 follow it (a drift beyond k sigma, or a third state). When mode 1 has not been
+// seen for second_mode_recent updates, the new state replaced it (a person standing there, a moved object): the
+// sample updates mode 1 exactly as the one-Gaussian model does, so a second mode never learns faster than it.
 inline void learn_outside(const std::uint8_t* x, float* mu, float* var, std::uint8_t* m8, std::uint8_t* t8,
                           std::uint8_t* d8, float* mu2, float* var2, std::uint8_t& ev1, std::uint8_t& ev2,
-                          float rate, const PassConstants& c) noexcept {
-  if (ev2 > 0 && inside_mode(x, mu2, var2, c.k2)) {
+                          std::uint8_t& seen1, float rate, const PassConstants& c) noexcept {
+  if (seen1 == 0) {
+    for (std::size_t ch = 0; ch < 3; ++ch)
+      update_value(static_cast<float>(x[ch]), mu[ch], var[ch], m8[ch], t8[ch], d8[ch], rate, false, c);
+  } else if (ev2 > 0 && inside_mode(x, mu2, var2, c.k2)) {
     for (std::size_t ch = 0; ch < 3; ++ch) update_stats(static_cast<float>(x[ch]), mu2[ch], var2[ch], rate, false, c);
+    if (!separated(mu, var, mu2, var2, c)) {  // one state: mode 1 learns it as the one-Gaussian model does
+      for (std::size_t ch = 0; ch < 3; ++ch)
+        update_value(static_cast<float>(x[ch]), mu[ch], var[ch], m8[ch], t8[ch], d8[ch], rate, false, c);
+      return;
+    }
     ev2 = add_evidence(ev2, c);
     if (ev2 > ev1) {  // mode 2 is now the more frequent state
       for (std::size_t ch = 0; ch < 3; ++ch) {
@@ -145,8 +174,16 @@ inline void learn_outside(const std::uint8_t* x, float* mu, float* var, std::uin
         derive(mu[ch], var[ch], m8[ch], t8[ch], d8[ch], c);
       }
       std::swap(ev1, ev2);
+      seen1 = c.mode_recent;  // the new mode 1 is the state just seen
     }
   } else if (ev2 < c.mode_bg) {
+    float xf[3] = {static_cast<float>(x[0]), static_cast<float>(x[1]), static_cast<float>(x[2])};
+    const float vi[3] = {c.var2_init, c.var2_init, c.var2_init};
+    if (!separated(mu, var, xf, vi, c)) {  // not a state of its own: the one-Gaussian update
+      for (std::size_t ch = 0; ch < 3; ++ch)
+        update_value(xf[ch], mu[ch], var[ch], m8[ch], t8[ch], d8[ch], rate, false, c);
+      return;
+    }
     for (std::size_t ch = 0; ch < 3; ++ch) {
       mu2[ch] = static_cast<float>(x[ch]);
       var2[ch] = c.var2_init;
@@ -188,7 +225,9 @@ void row_scalar(int x0, int x1, const std::uint8_t* img, std::uint8_t* prev, std
         md.ev1[xi] = static_cast<std::uint8_t>(std::max(0, md.ev1[xi] - 1));
         md.ev2[xi] = static_cast<std::uint8_t>(std::max(0, md.ev2[xi] - 1));
       }
-      bimodal = model_ok && md.ev2[xi] >= c.mode_bg;
+      if (c.update) md.seen1[xi] = static_cast<std::uint8_t>(std::max(0, md.seen1[xi] - 1));
+      if (!outside1 && st != kUnseen) md.seen1[xi] = c.mode_recent;
+      bimodal = model_ok && md.ev2[xi] >= c.mode_bg && md.seen1[xi] > 0;
       if (model_fg && bimodal && inside_mode(img + 3 * xi, md.mu2 + 3 * xi, md.var2 + 3 * xi, c.k2)) model_fg = false;
     }
     const bool fg = model_ok ? model_fg : diff_fg;
@@ -216,7 +255,7 @@ void row_scalar(int x0, int x1, const std::uint8_t* img, std::uint8_t* prev, std
       if (c.mode_step > 0 && outside1 && !first_sight) {
         const std::size_t j = 3 * xi;
         learn_outside(img + j, mu + j, var + j, m8 + j, t8 + j, d8 + j, md.mu2 + j, md.var2 + j, md.ev1[xi],
-                      md.ev2[xi], rate, c);
+                      md.ev2[xi], md.seen1[xi], rate, c);
       } else {
         for (std::size_t ch = 0; ch < 3; ++ch) {
           const std::size_t j = 3 * xi + ch;
@@ -322,7 +361,8 @@ void process_row(int width, const std::uint8_t* img, std::uint8_t* prev, std::ui
   const v_uint8x16 mature = v_setall_u8(c.mature);
   const bool modes = c.mode_step > 0;
   const v_uint8x16 mode_bg = v_setall_u8(c.mode_bg), mode_step = v_setall_u8(c.mode_step),
-                   mode_cap = v_setall_u8(c.mode_cap);
+                   mode_cap = v_setall_u8(c.mode_cap), mode_recent = v_setall_u8(c.mode_recent),
+                   seen_decay = c.update ? one : zero;
   const v_float32x4 k2v = v_setall_f32(c.k2);
   alignas(16) std::uint8_t tmp[48], tmp_f[48], tmp_r[48], lanes[16];
   v_uint8x16 n_bg = zero, n_changed = zero, n_changed_all = zero, n_fg = zero;  // per-lane counts, < 256
@@ -363,7 +403,10 @@ void process_row(int width, const std::uint8_t* img, std::uint8_t* prev, std::ui
         v_store(md.ev1 + px, v_load(md.ev1 + px) - decay);
         v_store(md.ev2 + px, e2 - decay);
       }
-      bimodal = model_ok & (e2 >= mode_bg);
+      // Mode 1 seen now (inside it, a seen pixel): mode 2 stays usable for mode_recent row updates.
+      const v_uint8x16 s1 = v_select(vmask & ~outside1 & (st != zero), mode_recent, v_load(md.seen1 + px) - seen_decay);
+      v_store(md.seen1 + px, s1);
+      bimodal = model_ok & (e2 >= mode_bg) & (s1 != zero);
       // Outside mode 1 but inside an established mode 2: background. Tested lane by lane where it applies.
       const v_uint8x16 cand = outside1 & bimodal;
       if (v_check_any(cand)) {
@@ -429,7 +472,7 @@ void process_row(int width, const std::uint8_t* img, std::uint8_t* prev, std::ui
             if ((ob & (1 << l)) == 0) continue;
             const std::size_t xi = px + static_cast<std::size_t>(l), q = 3 * xi;
             learn_outside(img + q, mu + q, var + q, m8 + q, t8 + q, d8 + q, md.mu2 + q, md.var2 + q, md.ev1[xi],
-                          md.ev2[xi], lanes[l] == kReady ? c.rate_ready : c.rate, c);
+                          md.ev2[xi], md.seen1[xi], lanes[l] == kReady ? c.rate_ready : c.rate, c);
           }
         }
       }
@@ -466,6 +509,7 @@ Expected<BackgroundModel, BackgroundError> BackgroundModel::create(const Backgro
   m.var2_.assign(n, 0.f);
   m.ev1_ = cv::Mat1b(h, w, static_cast<std::uint8_t>(0));
   m.ev2_ = cv::Mat1b(h, w, static_cast<std::uint8_t>(0));
+  m.seen1_ = cv::Mat1b(h, w, static_cast<std::uint8_t>(0));
   const auto groups = static_cast<std::size_t>(params.update_row_stride);
   m.group_last_update_.assign(groups, MonoTime{});
   m.group_updates_.assign(groups, 0);
@@ -537,6 +581,7 @@ void BackgroundModel::return_to_kept_model(const cv::Mat& bgr, MonoTime t) noexc
   kept_flicker_floor_.copyTo(flicker_floor_);
   kept_ev1_.copyTo(ev1_);
   ev2_.setTo(0);  // second modes are not kept
+  seen1_.setTo(0);
   flicker_.setTo(0);
   age_.setTo(0);
   for (std::size_t i = 0; i < mu_.size(); ++i) refresh_derived(i);
@@ -659,6 +704,9 @@ void BackgroundModel::initialise(const cv::Mat& bgr, MonoTime t, const cv::Mat1b
   age_.setTo(0);
   ev1_.setTo(0);
   ev2_.setTo(0);  // second modes describe the old light (or nothing yet)
+  // This frame is a sight of mode 1 (it is this frame): without it, pixels that flip on the next frames would
+  // widen mode 1 over both states before any sight opened mode 2, and stay one wide Gaussian.
+  seen1_.setTo(static_cast<std::uint8_t>(p_.second_mode_recent));
   std::fill(group_last_update_.begin(), group_last_update_.end(), t);
   std::fill(group_updates_.begin(), group_updates_.end(), 0u);
   phase_ = BackgroundPhase::kBuilding;
@@ -758,6 +806,7 @@ bool BackgroundModel::start_from_reference(const cv::Mat& bgr, MonoTime t, const
   // The reference's statistics are mature: full evidence for mode 1, no cumulative start.
   ev1_.setTo(p_.second_mode_cap);
   ev2_.setTo(0);
+  seen1_.setTo(0);
   std::fill(group_last_update_.begin(), group_last_update_.end(), t);
   std::fill(group_updates_.begin(), group_updates_.end(), 1000000u);
   phase_ = BackgroundPhase::kDetecting;
@@ -835,6 +884,7 @@ void BackgroundModel::relearn(const cv::Mat& bgr, const cv::Mat1b& mask, const c
       }
       ev1_(y, x) = 0;
       ev2_(y, x) = 0;
+      seen1_(y, x) = static_cast<std::uint8_t>(p_.second_mode_recent);  // mode 1 is what this frame shows
     }
   }
 }
@@ -937,6 +987,8 @@ Expected<BackgroundStep, BackgroundError> BackgroundModel::process(const cv::Mat
   c.mode_step = static_cast<std::uint8_t>(p_.second_mode_step);
   c.mode_bg = static_cast<std::uint8_t>(p_.second_mode_background);
   c.mode_cap = static_cast<std::uint8_t>(p_.second_mode_cap);
+  c.mode_recent = static_cast<std::uint8_t>(p_.second_mode_recent);
+  c.sep2 = static_cast<float>(p_.second_mode_separation * p_.k_sigma * p_.second_mode_separation * p_.k_sigma);
   c.var2_init = static_cast<float>(p_.second_mode_sigma_init * p_.second_mode_sigma_init);
 
   int row_min = -1, row_max = -1, col_min = w, col_max = -1;
@@ -954,7 +1006,8 @@ Expected<BackgroundStep, BackgroundError> BackgroundModel::process(const cv::Mat
                 no_update.empty() ? nullptr : no_update.ptr<std::uint8_t>(y), raw_foreground.ptr<std::uint8_t>(y),
                 flicker_.ptr<std::uint8_t>(y), flicker_floor_.ptr<std::uint8_t>(y), state_.ptr<std::uint8_t>(y), age_.ptr<std::uint8_t>(y),
                 mu_.data() + base, var_.data() + base,
-                ModeRow{mu2_.data() + base, var2_.data() + base, ev1_.ptr<std::uint8_t>(y), ev2_.ptr<std::uint8_t>(y)},
+                ModeRow{mu2_.data() + base, var2_.data() + base, ev1_.ptr<std::uint8_t>(y), ev2_.ptr<std::uint8_t>(y),
+                        seen1_.ptr<std::uint8_t>(y)},
                 rc, rr);
     step.changed_pixels += rr.changed;
     step.background_pixels += rr.background;

@@ -134,9 +134,16 @@ struct BackgroundParams {
   // 0.32 m above the truth): a state that replaced the first (mode 1 no longer seen) is not told from a second
   // state, so missed pixels of a standing person become a mode in 10 updates. docs/performance.md "Second mode
   // at step 2". safety-eval --second-mode-step sets it for experiments.
-  int second_mode_step = 0;
+  int second_mode_step = 1;
   int second_mode_background = 16;
   int second_mode_cap = 64;
+  // Mode 2 is used (learnt, and background) only while mode 1 was seen within the last second_mode_recent
+  // updates of the pixel's row: a state that alternates with the first (branches, a screen), not one that
+  // replaced it (a person standing there). Without it a standing person's missed pixels became a mode.
+  int second_mode_recent = 8;
+  // Mode 2 is a state of its own only when its mean lies beyond second_mode_separation * k (sigma1 + sigma2)
+  // of mode 1's in some channel; closer samples update mode 1 as the one-Gaussian model does.
+  double second_mode_separation = 0.7;
   // sigma of a freshly seeded mode 2: a state seen once has an unknown spread (moving leaves vary within one
   // state); seeded at sensor noise (sigma_init) its next samples miss it and it is re-seeded every update, never
   // gathering evidence. It narrows as it learns. Wallflower WavingTrees F at 8, 10, 12: 0.971, 0.970, 0.967
@@ -261,6 +268,7 @@ class BackgroundModel {
   cv::Mat1b age_;              // per-pixel learning updates since (re)initialisation (saturating)
   std::vector<float> mu2_, var2_;  // second mode, interleaved like mu_/var_
   cv::Mat1b ev1_, ev2_;            // evidence counters of mode 1 and mode 2 (0: mode 2 empty)
+  cv::Mat1b seen1_;                // row updates left in which mode 1 counts as recently seen
   bool have_reference_ = false;
   cv::Mat ref_mean_, ref_sigma_;  // CV_32FC3
   cv::Mat1b ref_known_;

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <numeric>
 #include <random>
 #include <vector>
 
@@ -654,6 +655,85 @@ TEST(BackgroundModel, PasserByIsNotLearntAsASecondMode) {
       EXPECT_LT(cv::countNonZero(out(target)), target.area() / 2) << "step " << step;
     }
   }
+}
+
+// A state that replaced the first (a person standing on pixels the detection missed, so they are learnable) is not
+// a second state of the pixel: mode 1 is no longer seen there. BackgroundParams::second_mode_recent closes mode 2
+// once mode 1 has not been seen for that many row updates, and the pixel then learns as the paper's one-Gaussian
+// model does, so the second mode never absorbs such a target sooner than that model (step 0). Without the gate
+// (recent 255: mode 2 usable for 34 s after the last sight of mode 1) the target is background after 10 matching
+// updates at step 2 (BackgroundParams' rule), much sooner: the hazard the gate removes.
+TEST(BackgroundModel, ReplacingStateIsNotAbsorbedSoonerThanByOneGaussian) {
+  const cv::Size size(48, 32);
+  const cv::Rect target(12, 8, 16, 16);
+  const cv::Mat3b bg(size, cv::Vec3b(90, 100, 110));
+  cv::Mat3b f = bg.clone();
+  f(target).setTo(cv::Vec3b(40, 45, 50));
+  // Frames after the target appears until none of its pixels is foreground (-1: not within 60 s).
+  const auto absorbed_after = [&](int step, int recent) {
+    BackgroundParams p;
+    p.build_duration_s = 0.5;
+    p.second_mode_step = step;
+    p.second_mode_recent = recent;
+    BackgroundModel m = make(p, size);
+    cv::Mat1b out;
+    int frame = 0;
+    for (; frame < 30 * 20; ++frame) EXPECT_TRUE(m.process(bg, frame_time(frame), {}, out));
+    for (int i = 0; i < 30 * 60; ++i, ++frame) {
+      EXPECT_TRUE(m.process(f, frame_time(frame), {}, out));
+      if (count(out(target)) == 0) return i;
+    }
+    return -1;
+  };
+  const int one_gaussian = absorbed_after(0, 8);
+  ASSERT_GT(one_gaussian, 0);
+  const BackgroundParams defaults;
+  EXPECT_GE(absorbed_after(defaults.second_mode_step, defaults.second_mode_recent), one_gaussian);
+  EXPECT_GE(absorbed_after(2, 8), one_gaussian);
+  const int ungated = absorbed_after(2, 255);
+  EXPECT_GT(ungated, 0);
+  EXPECT_LE(ungated, 4 * 12);  // 10 matching updates at stride 4 (plus the row's phase)
+  EXPECT_LT(ungated, one_gaussian);
+}
+
+// A colour at mode 1's threshold (a person close to the background, seen in and out of k sigma by sensor noise)
+// is one state, not two (BackgroundParams::second_mode_separation): the pixel learns exactly as the paper's
+// one-Gaussian model (step 0) does, frame by frame. Without the separation its samples beyond k sigma seed a
+// second mode next to the first, and the pixel's classification differs from that model's.
+TEST(BackgroundModel, ThresholdStraddlingColourIsNotASecondMode) {
+  const cv::Size size(48, 32);
+  const cv::Rect target(12, 8, 16, 16);
+  // The model's sigma settles at the floor (2): k sigma = 6. The target sits at +6.5 in every channel.
+  const auto run = [&](int step, double separation) {
+    BackgroundParams p;
+    p.build_duration_s = 0.5;
+    p.second_mode_step = step;
+    p.second_mode_separation = separation;
+    BackgroundModel m = make(p, size);
+    cv::Mat1b out;
+    std::mt19937 rng(5);
+    std::normal_distribution<double> noise(0.0, 1.0);
+    cv::Mat3b f(size);
+    std::vector<int> fg;
+    for (int frame = 0; frame < 30 * 40; ++frame) {
+      const bool present = frame >= 30 * 20;
+      for (int y = 0; y < size.height; ++y)
+        for (int x = 0; x < size.width; ++x) {
+          const double base = present && target.contains({x, y}) ? 106.5 : 100.0;
+          for (int ch = 0; ch < 3; ++ch) f(y, x)[ch] = cv::saturate_cast<std::uint8_t>(base + noise(rng));
+        }
+      EXPECT_TRUE(m.process(f, frame_time(frame), {}, out));
+      if (present) fg.push_back(count(out(target)));
+    }
+    return fg;
+  };
+  const std::vector<int> one_gaussian = run(0, 0.7);
+  const BackgroundParams defaults;
+  EXPECT_EQ(run(defaults.second_mode_step, defaults.second_mode_separation), one_gaussian);
+  EXPECT_EQ(run(2, 0.7), one_gaussian);
+  EXPECT_NE(run(2, 0.0), one_gaussian);
+  const auto total = [](const std::vector<int>& v) { return std::accumulate(v.begin(), v.end(), 0LL); };
+  EXPECT_GT(total(one_gaussian), 0);  // the target straddles the threshold: partly foreground
 }
 
 }  // namespace

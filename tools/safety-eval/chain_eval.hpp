@@ -42,10 +42,10 @@ struct ScenarioChain {
 
 // `carve`: ChainConfig::carve_single_camera (off in the product; `safety-eval distance --carve` evaluates it).
 // `nominal_prior`: ChainConfig::nominal_prior (off in the product; `safety-eval distance --nominal-prior`).
-// `second_mode_step` >= 0 overrides BackgroundParams::second_mode_step (`--second-mode-step`, experiments).
+// `second_mode` overrides BackgroundParams::second_mode_* where set (`--second-mode-step/-recent`, experiments).
 inline Expected<ScenarioChain, std::string> open_scenario_chain(const std::string& path, bool carve = false,
                                                                 bool nominal_prior = false,
-                                                                int second_mode_step = -1) {
+                                                                SecondModeOption second_mode = {}) {
   auto spec = config::load_scenario(path);
   if (!spec) return unexpected(spec.error().to_string());
   auto simr = sim::Simulator::create(*spec);
@@ -55,7 +55,7 @@ inline Expected<ScenarioChain, std::string> open_scenario_chain(const std::strin
   safety::ChainConfig cc = chain_config_for(*spec);
   cc.carve_single_camera = carve;
   cc.nominal_prior = nominal_prior;
-  apply_second_mode(cc.perception, second_mode_step);
+  apply_second_mode(cc.perception, second_mode);
   auto chainr = safety::PersonChain::create(sc.sim->rig(), cc);
   if (!chainr) return unexpected(std::string("chain: ") + safety::to_string(chainr.error()));
   sc.chain = std::make_unique<safety::PersonChain>(std::move(*chainr));

@@ -41,7 +41,7 @@ struct DetectOptions {
   int dump_every = 30;    // ... every this many frames
   bool no_reference = false;     // scenario: start without the commissioning reference
   int reference_frames = 30;     // scenario: frames of the empty scene averaged into the reference
-  int second_mode_step = -1;     // BackgroundParams::second_mode_step for experiments; -1 = the product default
+  SecondModeOption second_mode;  // BackgroundParams::second_mode_* for experiments; -1 = the product default
   bool trace_misses = false;     // scenario: each uncovered person-frame on stderr
   // scenario: perception sees frame f at time origin + (t_f - origin) * time_stretch, as a daemon that runs
   // time_stretch times slower than an unpaced simulated source stamps its frames (arrival time). 1 = scene time.
@@ -54,7 +54,7 @@ struct DetectOptions {
 
 vision::PerceptionParams perception_params(const DetectOptions& o) {
   vision::PerceptionParams params;
-  apply_second_mode(params, o.second_mode_step);
+  apply_second_mode(params, o.second_mode);
   if (o.no_return) params.background.return_to_previous_model = false;
   return params;
 }
@@ -425,6 +425,8 @@ int run_wallflower(const DetectOptions& o) {
   PixelCounts px;
   std::uint64_t errors = 0;
   std::string first_error;
+  std::vector<int> global_changes;  // frames declared a global illumination change (the model rebuilt)
+  double eval_changed_share = 0.0;   // the scored frame: changed share of the pixels believed background
   for (int n = 0; n <= seq->eval_frame; ++n) {
     const cv::Mat frame = cv::imread(seq->frame_path(n), cv::IMREAD_COLOR);
     if (frame.empty()) return fail(seq->frame_path(n) + ": cannot read");
@@ -437,6 +439,9 @@ int run_wallflower(const DetectOptions& o) {
     const auto st = pipe->process(frame, MonoTime::from_seconds(n / o.fps), cv::Mat1b());
     sw.stop(times);
     if (!st && errors++ == 0) first_error = vision::to_string(st.error());
+    if (st && st->background.global_change) global_changes.push_back(n);
+    if (st && n == seq->eval_frame && st->background.background_pixels > 0)
+      eval_changed_share = static_cast<double>(st->background.changed_pixels) / st->background.background_pixels;
     const cv::Mat1b& mm = mog.apply(frame);
     if (n == seq->eval_frame) {
       if (gt.size() != frame.size()) return fail(seq->gt_path() + ": size differs from the frames'");
@@ -469,6 +474,10 @@ int run_wallflower(const DetectOptions& o) {
     write_timing(j, times);
     j.field("errors", errors);
     if (errors > 0) j.field("first_error", first_error);
+    j.field("eval_frame_changed_share", eval_changed_share);
+    j.begin_array("global_change_frames");
+    for (const int g : global_changes) j.value(g);
+    j.end();
     write_mog2(j, mog, times, false);
     std::cout << j.str() << "\n";
   } else {
@@ -507,7 +516,7 @@ void register_detect(CLI::App& app, int& exit_code) {
                 "scenario: no commissioning reference (the model starts from the first frame)");
   cmd->add_option("--reference-frames", opts->reference_frames, "scenario: empty-scene frames in the reference")
       ->check(CLI::Range(2, 300));
-  add_second_mode_option(cmd, opts->second_mode_step);
+  add_second_mode_option(cmd, opts->second_mode);
   cmd->add_option("--time-stretch", opts->time_stretch,
                   "scenario experiment: perception time runs this many times slower than the scene's (a slow daemon "
                   "stamping an unpaced source's frames on arrival)")

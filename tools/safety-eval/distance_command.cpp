@@ -68,7 +68,7 @@ struct DistanceOptions {
   bool no_reference = false;
   int reference_frames = 60;
   bool nominal_prior = false;
-  int second_mode_step = -1;  // experiment: BackgroundParams::second_mode_step; -1 = the product default
+  SecondModeOption second_mode;  // experiment: BackgroundParams::second_mode_*; -1 = the product default
 };
 
 constexpr std::size_t kSources = 5;  // safety::NominalSource values
@@ -112,7 +112,7 @@ int fail(const std::string& msg) {
 }
 
 int run_distance(const DistanceOptions& o) {
-  auto opened = open_scenario_chain(o.scenario, o.carve, o.nominal_prior, o.second_mode_step);
+  auto opened = open_scenario_chain(o.scenario, o.carve, o.nominal_prior, o.second_mode);
   if (!opened) return fail(opened.error());
   const sim::ScenarioSpec* spec = &opened->spec;
   sim::Simulator& sim = *opened->sim;
@@ -342,7 +342,7 @@ void register_distance(CLI::App& app, int& exit_code) {
       ->check(CLI::Range(2, 600));
   cmd->add_flag("--nominal-prior", opts->nominal_prior,
                 "one-camera nominal of never-fixed tracks from the anthropometric prior height (off in the product)");
-  add_second_mode_option(cmd, opts->second_mode_step);
+  add_second_mode_option(cmd, opts->second_mode);
   cmd->add_flag("--carve", opts->carve, "cut one-camera regions by the other camera's negative evidence (off in the product)");
   cmd->callback([opts, &exit_code] { exit_code = run_distance(*opts); });
 }

@@ -70,7 +70,7 @@ struct SafetyOptions {
   bool no_reference = false;  // start without the commissioning reference (to compare)
   int reference_frames = 60;  // frames of the empty room recorded into the reference
   std::string reference_file; // load this reference instead of recording one (the daemon's path)
-  int second_mode_step = -1;  // experiment: BackgroundParams::second_mode_step; -1 = the product default
+  SecondModeOption second_mode;  // experiment: BackgroundParams::second_mode_*; -1 = the product default
 };
 
 using Clock = std::chrono::steady_clock;
@@ -166,7 +166,7 @@ struct FaultRecord {
 };
 
 int run_safety(const SafetyOptions& o) {
-  auto opened = open_scenario_chain(o.scenario, false, false, o.second_mode_step);
+  auto opened = open_scenario_chain(o.scenario, false, false, o.second_mode);
   if (!opened) return fail(opened.error());
   const sim::ScenarioSpec* spec = &opened->spec;
   sim::Simulator& sim = *opened->sim;
@@ -378,7 +378,7 @@ void register_safety(CLI::App& app, int& exit_code) {
   cmd->add_flag("--no-reference", opts->no_reference, "no commissioning reference (the model starts from frame 0)");
   cmd->add_option("--reference-frames", opts->reference_frames, "empty-room frames recorded into the reference")
       ->check(CLI::Range(2, 600));
-  add_second_mode_option(cmd, opts->second_mode_step);
+  add_second_mode_option(cmd, opts->second_mode);
   cmd->add_option("--reference", opts->reference_file, "load this commissioning reference file (safety-eval reference)")
       ->check(CLI::ExistingFile);
   cmd->callback([opts, &exit_code] { exit_code = run_safety(*opts); });

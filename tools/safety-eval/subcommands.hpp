@@ -8,15 +8,28 @@
 
 namespace safetyd::eval {
 
-// Experiments: `--second-mode-step N` on detect, distance and safety. -1 (option not given) keeps the product's
-// BackgroundParams::second_mode_step; 0 turns the second mode off.
-inline void add_second_mode_option(CLI::App* cmd, int& step) {
-  cmd->add_option("--second-mode-step", step,
+// Experiments: `--second-mode-step N` and `--second-mode-recent N` on detect, distance and safety. -1 (option
+// not given) keeps the product's BackgroundParams value; step 0 turns the second mode off.
+struct SecondModeOption {
+  int step = -1;
+  int recent = -1;
+  double separation = -1.0;
+};
+inline void add_second_mode_option(CLI::App* cmd, SecondModeOption& o) {
+  cmd->add_option("--second-mode-step", o.step,
                   "experiment: background second-mode evidence step (0 = off; default: the product's)")
       ->check(CLI::Range(0, 64));
+  cmd->add_option("--second-mode-recent", o.recent,
+                  "experiment: row updates a sight of mode 1 keeps the second mode usable (default: the product's)")
+      ->check(CLI::Range(1, 255));
+  cmd->add_option("--second-mode-separation", o.separation,
+                  "experiment: mode 2 counts beyond this many k (sigma1 + sigma2) from mode 1 (default: the product's)")
+      ->check(CLI::Range(0.0, 4.0));
 }
-inline void apply_second_mode(vision::PerceptionParams& params, int step) {
-  if (step >= 0) params.background.second_mode_step = step;
+inline void apply_second_mode(vision::PerceptionParams& params, const SecondModeOption& o) {
+  if (o.step >= 0) params.background.second_mode_step = o.step;
+  if (o.recent >= 1) params.background.second_mode_recent = o.recent;
+  if (o.separation >= 0.0) params.background.second_mode_separation = o.separation;
 }
 
 // detect: perception measured against truth (simulator scenarios, CDnet folders, Wallflower) and OpenCV MOG2.
