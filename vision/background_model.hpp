@@ -128,13 +128,12 @@ struct BackgroundParams {
   // A state seen in a share q of a pixel's updates gains step * q - 1/4 per update, so it becomes background only
   // when q > 1 / (4 step), and at the earliest after background / (step - 1/4) matching updates in a row: at step 2
   // q > 1/8 and 10 updates (1.3 s at 30 fps, stride 4), at step 8 q > 1/32 and 3 updates (0.4 s).
-  // Off (0, the paper's one Gaussian): step 8 learnt people in the soak's crowd scenes (sessions 8-10); step 2
-  // beats MOG2 on Wallflower (0.960 vs 0.939) but let a person standing near the robot lose their nearest body
-  // part after 1.9 s (PersonChainScenario.PersonPresentFromTheFirstFrameIsFoundWithTheReference, lower bound up to
-  // 0.32 m above the truth): a state that replaced the first (mode 1 no longer seen) is not told from a second
-  // state, so missed pixels of a standing person become a mode in 10 updates. docs/performance.md "Second mode
-  // at step 2". safety-eval --second-mode-step sets it for experiments.
-  int second_mode_step = 1;
+  // Step 8 learnt people in the soak's crowd scenes (sessions 8-10). Step 2 without the two gates below let a
+  // person standing near the robot lose their nearest body part (session 11). Step 2 with the gates: Wallflower
+  // F 0.976 against MOG2's 0.939 (one Gaussian: 0.894), bundled F >= 0.909 (step 1: two_crossing 0.891), the chain
+  // tests pass; docs/performance.md "Second mode, gated (session 12)". 0 is the paper's one Gaussian.
+  // safety-eval --second-mode-step sets it for experiments.
+  int second_mode_step = 2;
   int second_mode_background = 16;
   int second_mode_cap = 64;
   // Mode 2 is used (learnt, and background) only while mode 1 was seen within the last second_mode_recent

@@ -552,7 +552,7 @@ TEST(BackgroundModel, SecondModeSeparatesABimodalPixelFromATargetBetweenItsState
   for (const bool second_mode : {true, false}) {
     BackgroundParams p;
     p.build_duration_s = 0.5;
-    p.second_mode_step = second_mode ? 2 : 0;  // 2: the measured experimental setting (off by default)
+    p.second_mode_step = second_mode ? 2 : 0;  // 2: the default
     BackgroundModel m = make(p, size);
     cv::Mat1b out;
     std::mt19937 rng(11);
@@ -598,7 +598,7 @@ TEST(BackgroundModel, StandingTargetNeverBecomesASecondMode) {
   const cv::Size size(48, 32);
   BackgroundParams p;
   p.build_duration_s = 0.5;
-  p.second_mode_step = 2;  // the measured experimental setting (off by default)
+  p.second_mode_step = 2;  // the default, set explicitly
   const cv::Rect target(12, 8, 16, 16);
   for (const std::uint8_t protect : {std::uint8_t{255}, std::uint8_t{128}, std::uint8_t{0}}) {
     BackgroundModel m = make(p, size);
