@@ -191,6 +191,9 @@ int run_distance(const DistanceOptions& o) {
           if (p.track[c] >= 0) cv::circle(img, cv::Point(static_cast<int>(p.px[c].x()), static_cast<int>(p.px[c].y())), 6, cv::Scalar(255, 0, 255), 2);
         cv::imwrite("/tmp/chain_dump_" + std::to_string(c) + ".png", img);
         cv::imwrite("/tmp/chain_raw_" + std::to_string(c) + ".png", out[c].image);
+        // The masks the chain decided on: raw foreground, and the final mask (255 person, 128 robot).
+        cv::imwrite("/tmp/chain_rawfg_" + std::to_string(c) + ".png", chain->perception(c).raw_foreground());
+        cv::imwrite("/tmp/chain_final_" + std::to_string(c) + ".png", chain->perception(c).foreground());
       }
     }
     const bool warm = (truth.timestamp.seconds() - sim.timestamp(o.first_frame).seconds()) >= o.warmup_s;
@@ -335,7 +338,7 @@ void register_distance(CLI::App& app, int& exit_code) {
   cmd->add_option("--max-frames", opts->max_frames, "stop after this many frames");
   cmd->add_option("--first-frame", opts->first_frame, "start at this frame")->check(CLI::NonNegativeNumber);
   cmd->add_option("--warmup", opts->warmup_s, "seconds before located_share counts")->check(CLI::NonNegativeNumber);
-  cmd->add_option("--dump-frame", opts->dump_frame, "write /tmp/chain_dump_<cam>.png of this frame");
+  cmd->add_option("--dump-frame", opts->dump_frame, "write /tmp/chain_{dump,raw,rawfg,final}_<cam>.png of this frame");
   cmd->add_flag("--trace", opts->trace, "per-frame estimates on stderr");
   cmd->add_flag("--no-reference", opts->no_reference, "no commissioning reference (the models start from frame 0)");
   cmd->add_option("--reference-frames", opts->reference_frames, "empty-room frames recorded into the reference")
