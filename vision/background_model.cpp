@@ -147,6 +147,13 @@ inline std::uint8_t add_evidence(std::uint8_t e, const PassConstants& c) noexcep
   return static_cast<std::uint8_t>(std::min(int{c.mode_cap}, e + int{c.mode_step}));
 }
 
+// The one-Gaussian update of mode 1 by one sample (3 channels at x): the paper's model, and the second mode's
+// fallback wherever a sample is not a second state.
+inline void learn_one_gaussian(const float* x, float* mu, float* var, std::uint8_t* m8, std::uint8_t* t8,
+                               std::uint8_t* d8, float rate, const PassConstants& c) noexcept {
+  for (std::size_t ch = 0; ch < 3; ++ch) update_value(x[ch], mu[ch], var[ch], m8[ch], t8[ch], d8[ch], rate, false, c);
+}
+
 // A learnable sample outside k sigma of mode 1 (3 channels at x; mu, var, m8, t8, d8, mu2, var2 of the pixel).
 // While mode 1 was seen recently (seen1 > 0: the pixel alternates) it feeds mode 2 when it matches it, else seeds
 // a new mode 2 in place of one without background evidence; only when mode 2 is established and the sample
@@ -156,14 +163,13 @@ inline std::uint8_t add_evidence(std::uint8_t e, const PassConstants& c) noexcep
 inline void learn_outside(const std::uint8_t* x, float* mu, float* var, std::uint8_t* m8, std::uint8_t* t8,
                           std::uint8_t* d8, float* mu2, float* var2, std::uint8_t& ev1, std::uint8_t& ev2,
                           std::uint8_t& seen1, float rate, const PassConstants& c) noexcept {
+  const float xf[3] = {static_cast<float>(x[0]), static_cast<float>(x[1]), static_cast<float>(x[2])};
   if (seen1 == 0) {
-    for (std::size_t ch = 0; ch < 3; ++ch)
-      update_value(static_cast<float>(x[ch]), mu[ch], var[ch], m8[ch], t8[ch], d8[ch], rate, false, c);
+    learn_one_gaussian(xf, mu, var, m8, t8, d8, rate, c);
   } else if (ev2 > 0 && inside_mode(x, mu2, var2, c.k2)) {
-    for (std::size_t ch = 0; ch < 3; ++ch) update_stats(static_cast<float>(x[ch]), mu2[ch], var2[ch], rate, false, c);
+    for (std::size_t ch = 0; ch < 3; ++ch) update_stats(xf[ch], mu2[ch], var2[ch], rate, false, c);
     if (!separated(mu, var, mu2, var2, c)) {  // one state: mode 1 learns it as the one-Gaussian model does
-      for (std::size_t ch = 0; ch < 3; ++ch)
-        update_value(static_cast<float>(x[ch]), mu[ch], var[ch], m8[ch], t8[ch], d8[ch], rate, false, c);
+      learn_one_gaussian(xf, mu, var, m8, t8, d8, rate, c);
       return;
     }
     ev2 = add_evidence(ev2, c);
@@ -177,21 +183,18 @@ inline void learn_outside(const std::uint8_t* x, float* mu, float* var, std::uin
       seen1 = c.mode_recent;  // the new mode 1 is the state just seen
     }
   } else if (ev2 < c.mode_bg) {
-    float xf[3] = {static_cast<float>(x[0]), static_cast<float>(x[1]), static_cast<float>(x[2])};
     const float vi[3] = {c.var2_init, c.var2_init, c.var2_init};
     if (!separated(mu, var, xf, vi, c)) {  // not a state of its own: the one-Gaussian update
-      for (std::size_t ch = 0; ch < 3; ++ch)
-        update_value(xf[ch], mu[ch], var[ch], m8[ch], t8[ch], d8[ch], rate, false, c);
+      learn_one_gaussian(xf, mu, var, m8, t8, d8, rate, c);
       return;
     }
     for (std::size_t ch = 0; ch < 3; ++ch) {
-      mu2[ch] = static_cast<float>(x[ch]);
+      mu2[ch] = xf[ch];
       var2[ch] = c.var2_init;
     }
     ev2 = c.mode_step;
   } else {
-    for (std::size_t ch = 0; ch < 3; ++ch)
-      update_value(static_cast<float>(x[ch]), mu[ch], var[ch], m8[ch], t8[ch], d8[ch], rate, false, c);
+    learn_one_gaussian(xf, mu, var, m8, t8, d8, rate, c);  // a drift beyond k sigma, or a third state
   }
 }
 

@@ -657,6 +657,14 @@ TEST(BackgroundModel, PasserByIsNotLearntAsASecondMode) {
   }
 }
 
+// A short build phase (the tests start detecting soon) and the second mode at `step`.
+BackgroundParams second_mode_params(int step) {
+  BackgroundParams p;
+  p.build_duration_s = 0.5;
+  p.second_mode_step = step;
+  return p;
+}
+
 // A state that replaced the first (a person standing on pixels the detection missed, so they are learnable) is not
 // a second state of the pixel: mode 1 is no longer seen there. BackgroundParams::second_mode_recent closes mode 2
 // once mode 1 has not been seen for that many row updates, and the pixel then learns as the paper's one-Gaussian
@@ -671,9 +679,7 @@ TEST(BackgroundModel, ReplacingStateIsNotAbsorbedSoonerThanByOneGaussian) {
   f(target).setTo(cv::Vec3b(40, 45, 50));
   // Frames after the target appears until none of its pixels is foreground (-1: not within 60 s).
   const auto absorbed_after = [&](int step, int recent) {
-    BackgroundParams p;
-    p.build_duration_s = 0.5;
-    p.second_mode_step = step;
+    BackgroundParams p = second_mode_params(step);
     p.second_mode_recent = recent;
     BackgroundModel m = make(p, size);
     cv::Mat1b out;
@@ -705,9 +711,7 @@ TEST(BackgroundModel, ThresholdStraddlingColourIsNotASecondMode) {
   const cv::Rect target(12, 8, 16, 16);
   // The model's sigma settles at the floor (2): k sigma = 6. The target sits at +6.5 in every channel.
   const auto run = [&](int step, double separation) {
-    BackgroundParams p;
-    p.build_duration_s = 0.5;
-    p.second_mode_step = step;
+    BackgroundParams p = second_mode_params(step);
     p.second_mode_separation = separation;
     BackgroundModel m = make(p, size);
     cv::Mat1b out;
