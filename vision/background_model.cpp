@@ -28,6 +28,7 @@ bool BackgroundParams::valid() const noexcept {
          finite_pos(build_time_constant_s) && finite_pos(time_constant_s) && global_change_fraction > 0.0 &&
          global_change_fraction <= 1.0 && min_background_share >= 0.0 && min_background_share <= 1.0 &&
          rebuild_reference_max_mismatch >= 0.0 && rebuild_reference_max_mismatch <= 1.0 &&
+         return_check_frames >= 0 && return_check_frames <= 3600 &&
          update_row_stride >= 1 && update_row_stride <= 64 && std::isfinite(nominal_frame_interval_s) &&
          nominal_frame_interval_s >= 0.0 && nominal_frame_interval_s <= 10.0 &&
          frame_diff_lag >= 1 && frame_diff_lag <= 30 && flicker_step >= 1 && flicker_step <= 255 &&
@@ -535,18 +536,17 @@ void BackgroundModel::keep_model() noexcept {
   ev1_.copyTo(kept_ev1_);
   std::copy(group_updates_.begin(), group_updates_.end(), kept_group_updates_.begin());
   have_kept_ = true;
+  restart_sweep();
 }
 
-bool BackgroundModel::kept_model_explains(const cv::Mat& bgr, const cv::Mat1b& no_update,
-                                          const cv::Mat1b& hidden) const noexcept {
-  // The frame level's rule against the kept model: the share of changed pixels among those the caller believes
-  // background (all valid ones when too few), changed = beyond k sigma in a channel. Pixels the kept model had
-  // not seen do not count.
-  const int h = valid_.rows, w = valid_.cols;
+void BackgroundModel::count_kept(const cv::Mat& bgr, const cv::Mat1b& no_update, const cv::Mat1b& hidden, int y0,
+                                 int y1, KeptCounts& n) const noexcept {
+  // The frame level's rule against the kept model: changed = beyond k sigma in a channel; counted among all
+  // valid pixels and among those the caller believes background. Pixels the kept model had not seen do not count.
+  const int w = valid_.cols;
   const float k2 = static_cast<float>(p_.k_sigma * p_.k_sigma);
   const float vlo = static_cast<float>(p_.sigma_floor * p_.sigma_floor);
-  std::uint64_t bg_n = 0, bg_changed = 0, all_n = 0, all_changed = 0;
-  for (int y = 0; y < h; ++y) {
+  for (int y = y0; y < y1; ++y) {
     const std::uint8_t* img = bgr.ptr<std::uint8_t>(y);
     const std::uint8_t* v = valid_.ptr<std::uint8_t>(y);
     const std::uint8_t* st = kept_state_.ptr<std::uint8_t>(y);
@@ -561,20 +561,31 @@ bool BackgroundModel::kept_model_explains(const cv::Mat& bgr, const cv::Mat1b& n
         const float d = static_cast<float>(img[3 * static_cast<std::size_t>(x) + ch]) - kept_mu_[j];
         changed = changed || d * d > k2 * std::max(kept_var_[j], vlo);
       }
-      ++all_n;
-      all_changed += changed ? 1u : 0u;
+      ++n.all_n;
+      n.all_changed += changed ? 1u : 0u;
       if (nu == nullptr || nu[x] == 0) {
-        ++bg_n;
-        bg_changed += changed ? 1u : 0u;
+        ++n.bg_n;
+        n.bg_changed += changed ? 1u : 0u;
       }
     }
   }
+}
+
+bool BackgroundModel::kept_counts_explain(const KeptCounts& n) const noexcept {
+  // The share of changed pixels among those believed background (all valid ones when too few), as at a change.
   const bool enough_background =
-      static_cast<double>(bg_n) >= p_.min_background_share * static_cast<double>(valid_count_);
-  const double n = static_cast<double>(enough_background ? bg_n : all_n);
-  const double changed = static_cast<double>(enough_background ? bg_changed : all_changed);
+      static_cast<double>(n.bg_n) >= p_.min_background_share * static_cast<double>(valid_count_);
+  const double total = static_cast<double>(enough_background ? n.bg_n : n.all_n);
+  const double changed = static_cast<double>(enough_background ? n.bg_changed : n.all_changed);
   // The kept model must know most of the image: a model of a quarter of it says nothing about the rest.
-  return all_n * 2 >= valid_count_ && n > 0.0 && changed <= p_.global_change_fraction * n;
+  return n.all_n * 2 >= valid_count_ && total > 0.0 && changed <= p_.global_change_fraction * total;
+}
+
+bool BackgroundModel::kept_model_explains(const cv::Mat& bgr, const cv::Mat1b& no_update,
+                                          const cv::Mat1b& hidden) const noexcept {
+  KeptCounts n;
+  count_kept(bgr, no_update, hidden, 0, valid_.rows, n);
+  return kept_counts_explain(n);
 }
 
 void BackgroundModel::return_to_kept_model(const cv::Mat& bgr, MonoTime t) noexcept {
@@ -598,6 +609,7 @@ void BackgroundModel::return_to_kept_model(const cv::Mat& bgr, MonoTime t) noexc
   phase_ = BackgroundPhase::kDetecting;
   phase_start_ = t;
   have_kept_ = false;  // used once: the next change keeps the model then in use
+  restart_sweep();
 }
 
 void BackgroundModel::refresh_derived(std::size_t i) noexcept {
@@ -733,6 +745,7 @@ Expected<void, BackgroundError> BackgroundModel::set_reference(const cv::Mat& me
   have_reference_ = true;
   initialised_ = false;  // the next frame starts from the reference
   have_kept_ = false;
+  restart_sweep();
   return {};
 }
 
@@ -955,6 +968,12 @@ Expected<BackgroundStep, BackgroundError> BackgroundModel::process(const cv::Mat
     }
   } else {
     ++frame_index_;
+    if (return_due_ && have_kept_) {
+      // The sweep found the kept model explaining the scene (return_check_frames): this frame is classified
+      // against it.
+      return_to_kept_model(bgr, t);
+      step.returned_to_previous = true;
+    }
   }
   step.phase = phase_;
 
@@ -1040,6 +1059,7 @@ Expected<BackgroundStep, BackgroundError> BackgroundModel::process(const cv::Mat
     // carrying the regions the caller still tracks. A reference that does not match the scene at start-up is
     // dropped the same way (and the frame, having nothing valid to compare with, is a first frame).
     raw_foreground.setTo(0);
+    restart_sweep();  // the scene changed again: counts from before say nothing about it
     if (step.from_reference) {
       flicker_floor_.setTo(0);  // the reference is not of this scene: nothing learnt from it
       initialise(bgr, t, hidden, {});
@@ -1071,6 +1091,18 @@ Expected<BackgroundStep, BackgroundError> BackgroundModel::process(const cv::Mat
     return step;
   }
   if (row_min >= 0) step.foreground_box = cv::Rect(col_min, row_min, col_max - col_min + 1, row_max - row_min + 1);
+  if (p_.return_to_previous_model && have_kept_ && p_.return_check_frames > 0) {
+    // A slice of the kept model's test per frame (1 / return_check_frames of the rows): no frame pays a full pass.
+    const int rows = (h + p_.return_check_frames - 1) / p_.return_check_frames;
+    const int y1 = std::min(h, sweep_row_ + rows);
+    count_kept(bgr, no_update, hidden, sweep_row_, y1, sweep_);
+    sweep_row_ = y1;
+    if (sweep_row_ >= h) {
+      const bool explains = kept_counts_explain(sweep_);
+      restart_sweep();
+      return_due_ = explains;
+    }
+  }
   if (phase_ == BackgroundPhase::kBuilding && seconds(t - phase_start_) >= p_.build_duration_s)
     phase_ = BackgroundPhase::kDetecting;
   return step;

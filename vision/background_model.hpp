@@ -98,6 +98,15 @@ struct BackgroundParams {
   // (session 10: the soak's crowd scene loses people after a cover this way). Costs a copy of the model's
   // statistics (27 bytes per pixel), allocated at creation; copied only at global changes.
   bool return_to_previous_model = true;
+  // ... and without a second global change: while a kept model exists, a slice of rows is tested against it per
+  // frame (the same rule), so every this many frames the whole frame has been; when the kept model explains it,
+  // the model returns to it at the next frame. A change that comes back gradually is no second global change:
+  // a person who walked over the camera (more than half of the view changed, model rebuilt from their body) and
+  // walked on, a cover slid off. The rebuilt model had learnt them; without the return their place stayed
+  // foreground once they left (ghosts that, tracked, are protected from learning: session 13, the soak's false
+  // tracks). Illumination that stayed changed is never explained by the kept model, so it stays rebuilt. 0
+  // disables.
+  int return_check_frames = 30;
   // Model rows updated per frame: 1 in update_row_stride (1 = every row every frame). Time constants are kept.
   int update_row_stride = 4;
   // The camera's nominal frame interval (1 / fps; 0 = unknown). When set, one update learns at most what it would
@@ -159,7 +168,8 @@ struct BackgroundStep {
   bool from_reference = false;      // first frame, classified against the commissioning reference
   bool reference_rejected = false;  // first frame: the reference did not match the scene (as a global change)
   bool rebuilt_from_reference = false;  // global change: the model restarted from the commissioning reference
-  bool returned_to_previous = false;    // global change: back to the model from before the last change (no rebuild)
+  bool returned_to_previous = false;    // back to the model from before the last change (no rebuild): at a global
+                                        // change, or (global_change false) after the sweep (return_check_frames)
   std::uint32_t valid_pixels = 0;
   std::uint32_t background_pixels = 0;  // valid pixels the caller believes background (no_update == 0)
   std::uint32_t changed_pixels = 0;     // of those, changed by the model test or the frame difference
@@ -205,6 +215,7 @@ class BackgroundModel {
   void reset() noexcept {
     initialised_ = false;
     have_kept_ = false;
+    restart_sweep();
   }
 
   [[nodiscard]] BackgroundPhase phase() const noexcept { return phase_; }
@@ -247,6 +258,18 @@ class BackgroundModel {
   // return_to_previous_model: keeps the current statistics; tells whether the kept ones explain `bgr`; returns
   // to them (phase 2, this frame's ring).
   void keep_model() noexcept;
+  void restart_sweep() noexcept {
+    sweep_row_ = 0;
+    sweep_ = {};
+    return_due_ = false;
+  }
+  // The counts of the kept model's test over rows [y0, y1) of one frame, added to `n`.
+  struct KeptCounts {
+    std::uint64_t bg_n = 0, bg_changed = 0, all_n = 0, all_changed = 0;
+  };
+  void count_kept(const cv::Mat& bgr, const cv::Mat1b& no_update, const cv::Mat1b& hidden, int y0, int y1,
+                  KeptCounts& n) const noexcept;
+  [[nodiscard]] bool kept_counts_explain(const KeptCounts& n) const noexcept;
   [[nodiscard]] bool kept_model_explains(const cv::Mat& bgr, const cv::Mat1b& no_update,
                                          const cv::Mat1b& hidden) const noexcept;
   void return_to_kept_model(const cv::Mat& bgr, MonoTime t) noexcept;
@@ -281,6 +304,10 @@ class BackgroundModel {
   std::vector<std::uint32_t> group_updates_;
   // The model kept at the last global change from phase 2 (return_to_previous_model).
   bool have_kept_ = false;
+  // The sweep of the kept model's test (return_check_frames): next row, counts so far, a return due.
+  int sweep_row_ = 0;
+  KeptCounts sweep_{};
+  bool return_due_ = false;
   std::vector<float> kept_mu_, kept_var_;
   cv::Mat1b kept_state_, kept_flicker_floor_, kept_ev1_;
   std::vector<std::uint32_t> kept_group_updates_;

@@ -314,6 +314,93 @@ TEST(BackgroundModel, AnUncoveredLensReturnsToTheModelFromBeforeTheCover) {
   }
 }
 
+// A person who walks over the camera fills most of the view at once: a global change, and the rebuilt model
+// learns their body. They walk on gradually (each frame changes far less than half), so no second global change
+// comes; the place they uncover differs from the rebuilt model, and once the caller tracks it (protecting it from
+// learning) it would stay foreground for good: a ghost. The sweep (return_check_frames) finds the kept model
+// explaining the frame again and returns to it, so the uncovered room is background; someone who walked in during
+// the rebuild and stands still (learnt by the rebuilt model in phase 1) is foreground again.
+TEST(BackgroundModel, AGradualReturnOfTheSceneReturnsToTheKeptModel) {
+  const cv::Size size(96, 64);
+  const int body_cols = 70;                    // the body covers columns [0, 70): 73 % of the view
+  const cv::Rect stander(78, 20, 10, 30);      // walks in during the rebuild, then stands still
+  for (const int check : {30, 0}) {
+    BackgroundParams p;
+    p.build_duration_s = 0.5;
+    p.return_check_frames = check;
+    BackgroundModel m = make(p, size);
+    cv::Mat1b out;
+    const cv::Mat3b bg = test::textured_background(size);
+    int f = 0;
+    for (; f < 40; ++f) ASSERT_TRUE(m.process(bg, frame_time(f), {}, out));
+    ASSERT_EQ(m.phase(), BackgroundPhase::kDetecting);
+    cv::Mat3b scene = bg.clone();
+    scene(cv::Rect(0, 0, body_cols, size.height)).setTo(cv::Vec3b(60, 40, 30));
+    auto s = m.process(scene, frame_time(f++), {}, out);
+    ASSERT_TRUE(s);
+    ASSERT_TRUE(s->global_change);
+    scene(stander).setTo(cv::Vec3b(40, 60, 170));
+    bool returned = false;
+    for (int k = 0; k < 30; ++k, ++f) {  // 1 s over the camera; the rebuild learns the body and the stander
+      s = m.process(scene, frame_time(f), {}, out);
+      ASSERT_TRUE(s);
+      returned = returned || s->returned_to_previous;
+    }
+    EXPECT_FALSE(returned) << "the body covers most of the view: the kept model does not explain it";
+    cv::Mat1b tracked(size, static_cast<std::uint8_t>(0));
+    for (int edge = body_cols; edge > 0; ++f) {  // walks on: 5 columns per frame uncovered
+      edge = std::max(0, edge - 5);
+      scene = bg.clone();
+      scene(cv::Rect(0, 0, edge, size.height)).setTo(cv::Vec3b(60, 40, 30));
+      scene(stander).setTo(cv::Vec3b(40, 60, 170));
+      s = m.process(scene, frame_time(f), tracked, out);
+      ASSERT_TRUE(s);
+      EXPECT_FALSE(s->global_change);
+      returned = returned || s->returned_to_previous;
+      if (!returned) tracked(cv::Rect(edge, 0, body_cols - edge, size.height)).setTo(255);  // the caller tracks it
+    }
+    for (int k = 0; k < 2 * 30 + 2; ++k, ++f) {  // two sweeps: the return comes within them
+      s = m.process(scene, frame_time(f), tracked, out);
+      ASSERT_TRUE(s);
+      returned = returned || s->returned_to_previous;
+    }
+    const int uncovered = count(out(cv::Rect(0, 0, body_cols, size.height)));
+    if (check > 0) {
+      EXPECT_TRUE(returned);
+      EXPECT_LT(uncovered, body_cols * size.height / 100) << "the uncovered room is background";
+      EXPECT_EQ(count(out(stander)), stander.area()) << "the stander is foreground again";
+    } else {
+      EXPECT_FALSE(returned);
+      EXPECT_GT(uncovered, body_cols * size.height * 9 / 10) << "without the sweep the uncovered room stays a ghost";
+      EXPECT_EQ(count(out(stander)), 0) << "and the stander was learnt by the rebuild";
+    }
+  }
+}
+
+// A light switched on that stays is never explained by the model of the dark room: the sweep does not return.
+TEST(BackgroundModel, TheSweepDoesNotReturnToAnotherLight) {
+  const cv::Size size(96, 64);
+  BackgroundParams p;
+  p.build_duration_s = 0.5;
+  BackgroundModel m = make(p, size);
+  cv::Mat1b out;
+  const cv::Mat3b bg = test::textured_background(size);
+  cv::Mat3b lit;
+  bg.convertTo(lit, CV_8UC3, 1.5, 20.0);
+  int f = 0;
+  for (; f < 40; ++f) ASSERT_TRUE(m.process(bg, frame_time(f), {}, out));
+  bool changed = false, returned = false;
+  for (int k = 0; k < 10 * p.return_check_frames; ++k, ++f) {
+    auto s = m.process(lit, frame_time(f), {}, out);
+    ASSERT_TRUE(s);
+    changed = changed || s->global_change;
+    returned = returned || s->returned_to_previous;
+  }
+  EXPECT_TRUE(changed);
+  EXPECT_FALSE(returned);
+  EXPECT_EQ(count(out), 0);
+}
+
 // The return is only to a model that explains the frame: a new light that stays is rebuilt as usual (and the
 // model of the light before it is kept), and coming back to that light returns to its model.
 TEST(BackgroundModel, ReturnsOnlyToAModelThatExplainsTheFrame) {

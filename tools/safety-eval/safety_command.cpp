@@ -67,6 +67,7 @@ struct SafetyOptions {
   bool trace = false;
   std::string dump_dir;  // diagnostics: chain masks, tracks and persons every dump_every frames
   int dump_every = 30;
+  std::int64_t dump_from = 0;  // first frame dumped (a long scenario's moment, without dumping all before it)
   bool no_reference = false;  // start without the commissioning reference (to compare)
   int reference_frames = 60;  // frames of the empty room recorded into the reference
   std::string reference_file; // load this reference instead of recording one (the daemon's path)
@@ -220,6 +221,9 @@ int run_safety(const SafetyOptions& o) {
   bool in_episode = false, justified = false;
   std::uint64_t stop_episodes = 0;
   std::uint64_t frames_stop = 0, frames_slow = 0, frames_run = 0, frames_fault = 0;
+  // Availability: persons the chain reports beyond the people in view (fragments, ghosts), and frames in which
+  // it reports someone while nobody is in view at all (truth: a person with a pixel in either image).
+  std::uint64_t excess_persons = 0, phantom_frames = 0, empty_frames = 0;
 
   for (std::int64_t f = 0; f < n; ++f) {
     sim.render(f, out, truth);
@@ -271,6 +275,13 @@ int run_safety(const SafetyOptions& o) {
     const bool stop_now = s == safety::SafetyState::kStop || s == safety::SafetyState::kFault;
     double min_truth = std::numeric_limits<double>::infinity();
     for (const auto& p : truth.people) min_truth = std::min(min_truth, p.min_distance_m);
+    std::size_t in_view = 0;
+    for (const auto& p : truth.people) in_view += (p.visible_pixels[0] > 0 || p.visible_pixels[1] > 0) ? 1u : 0u;
+    if (in.persons.size() > in_view) excess_persons += in.persons.size() - in_view;
+    if (in_view == 0) {
+      ++empty_frames;
+      if (!in.persons.empty()) ++phantom_frames;
+    }
 
     // Entries and missed stops.
     for (const auto& p : truth.people) {
@@ -314,12 +325,12 @@ int run_safety(const SafetyOptions& o) {
       ++fault_frames[hex(d.cause) + " " + safety::cause_message(d.cause)];
       if (prev_out != safety::SafetyState::kFault || d.cause != prev_cause) faults.push_back({now.seconds(), d.cause});
     }
-    if (!o.dump_dir.empty() && f % o.dump_every == 0) dump_chain(o.dump_dir, f, *chain, out);
+    if (!o.dump_dir.empty() && f >= o.dump_from && (f - o.dump_from) % o.dump_every == 0) dump_chain(o.dump_dir, f, *chain, out);
     if (o.trace)
-      std::fprintf(stderr, "f %lld t %.3f %s cause %s set %u min_mm %d truth %.3f persons %zu valid %d\n",
+      std::fprintf(stderr, "f %lld t %.3f %s cause %s set %u min_mm %d truth %.3f persons %zu valid %d in_view %zu\n",
                    static_cast<long long>(f), now.seconds(), safety::to_string(s), hex(d.cause).c_str(),
                    static_cast<unsigned>(d.field_set), d.min_distance_mm, min_truth, in.persons.size(),
-                   in.evidence_valid ? 1 : 0);
+                   in.evidence_valid ? 1 : 0, in_view);
     prev_out = s;
     prev_cause = d.cause;
   }
@@ -344,6 +355,9 @@ int run_safety(const SafetyOptions& o) {
     j.end();
     j.field("frames_run", frames_run).field("frames_slow", frames_slow).field("frames_stop", frames_stop);
     j.field("frames_fault", frames_fault);
+    j.field("excess_persons_per_frame", steps > 0 ? static_cast<double>(excess_persons) / static_cast<double>(steps) : 0.0);
+    j.field("empty_frames", empty_frames);
+    j.field("phantom_frames", phantom_frames);
     j.field("chain_errors", chain_errors).field("decisions_per_s", dps);
     std::cout << j.str() << "\n";
   } else {
@@ -375,6 +389,8 @@ void register_safety(CLI::App& app, int& exit_code) {
   cmd->add_option("--dump-dir", opts->dump_dir, "write the chain's masks and tracks as PNGs here, persons on stderr")
       ->check(CLI::ExistingDirectory);
   cmd->add_option("--dump-every", opts->dump_every, "dump every N-th frame")->check(CLI::PositiveNumber);
+  cmd->add_option("--dump-from", opts->dump_from, "first frame dumped (then every --dump-every)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--no-reference", opts->no_reference, "no commissioning reference (the model starts from frame 0)");
   cmd->add_option("--reference-frames", opts->reference_frames, "empty-room frames recorded into the reference")
       ->check(CLI::Range(2, 600));

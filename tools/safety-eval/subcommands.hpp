@@ -14,6 +14,7 @@ struct SecondModeOption {
   int step = -1;
   int recent = -1;
   double separation = -1.0;
+  int return_check = -1;  // BackgroundParams::return_check_frames
 };
 inline void add_second_mode_option(CLI::App* cmd, SecondModeOption& o) {
   cmd->add_option("--second-mode-step", o.step,
@@ -25,11 +26,15 @@ inline void add_second_mode_option(CLI::App* cmd, SecondModeOption& o) {
   cmd->add_option("--second-mode-separation", o.separation,
                   "experiment: mode 2 counts beyond this many k (sigma1 + sigma2) from mode 1 (default: the product's)")
       ->check(CLI::Range(0.0, 4.0));
+  cmd->add_option("--return-check-frames", o.return_check,
+                  "experiment: frames of one sweep of the kept model's test (0 = off; default: the product's)")
+      ->check(CLI::Range(0, 3600));
 }
 inline void apply_second_mode(vision::PerceptionParams& params, const SecondModeOption& o) {
   if (o.step >= 0) params.background.second_mode_step = o.step;
   if (o.recent >= 1) params.background.second_mode_recent = o.recent;
   if (o.separation >= 0.0) params.background.second_mode_separation = o.separation;
+  if (o.return_check >= 0) params.background.return_check_frames = o.return_check;
 }
 
 // detect: perception measured against truth (simulator scenarios, CDnet folders, Wallflower) and OpenCV MOG2.
