@@ -152,8 +152,19 @@ void PatternExtractor::sample(const cv::Mat& bgr, const cv::Mat1b& mask, const P
   }
 }
 
-float PatternExtractor::match_nearby(const cv::Mat& bgr, const Pattern& ref, int max_shift,
-                                     PatternView& best) const noexcept {
+namespace {
+// Whether image point (u, v) falls on a nonzero pixel of `hidden` (empty: never).
+bool on_hidden(const cv::Mat1b& hidden, float u, float v) noexcept {
+  if (hidden.empty()) return false;
+  const int x = std::clamp(static_cast<int>(u + 0.5f), 0, hidden.cols - 1);
+  const int y = std::clamp(static_cast<int>(v + 0.5f), 0, hidden.rows - 1);
+  return hidden(y, x) != 0;
+}
+}  // namespace
+
+float PatternExtractor::match_nearby(const cv::Mat& bgr, const Pattern& ref, int max_shift, PatternView& best,
+                                     const cv::Mat1b& hidden) const noexcept {
+  const bool use_hidden = !hidden.empty() && hidden.size() == bgr.size();
   const int s = std::clamp(max_shift, 0, kMaxShift);
   const int ww = kPatternWidth + 2 * s, wh = kPatternHeight + 2 * s;
   const PatternView& view = ref.view;
@@ -163,8 +174,10 @@ float PatternExtractor::match_nearby(const cv::Mat& bgr, const Pattern& ref, int
     const float b = view.b0 + (static_cast<float>(j - s) + 0.5f) * db;
     for (int i = 0; i < ww; ++i) {
       const float a = view.a0 + (static_cast<float>(i - s) + 0.5f) * da;
-      window_[static_cast<std::size_t>(j * ww + i)] =
-          static_cast<std::int16_t>(sample_ray(bgr, view.z + a * view.x + b * view.y, nullptr, nullptr));
+      float u = 0.f, v = 0.f;
+      int g = sample_ray(bgr, view.z + a * view.x + b * view.y, &u, &v);
+      if (g >= 0 && use_hidden && on_hidden(hidden, u, v)) g = -1;
+      window_[static_cast<std::size_t>(j * ww + i)] = static_cast<std::int16_t>(g);
     }
   }
   // Reference statistics over its foreground samples.
@@ -205,10 +218,12 @@ bool any_fg(const Pattern& p) noexcept;
 }  // namespace
 
 float PatternExtractor::background_share(const cv::Mat& bgr, const cv::Mat& mean, const cv::Mat& threshold,
-                                         const Pattern& ref, const PatternView& view) const noexcept {
+                                         const Pattern& ref, const PatternView& view,
+                                         const cv::Mat1b& hidden) const noexcept {
   if (mean.size() != bgr.size() || threshold.size() != bgr.size() || mean.type() != CV_8UC3 ||
       threshold.type() != CV_8UC3)
     return 0.f;
+  const bool use_hidden = !hidden.empty() && hidden.size() == bgr.size();
   const bool any = any_fg(ref);
   const float da = (view.a1 - view.a0) / static_cast<float>(kPatternWidth);
   const float db = (view.b1 - view.b0) / static_cast<float>(kPatternHeight);
@@ -221,7 +236,7 @@ float PatternExtractor::background_share(const cv::Mat& bgr, const cv::Mat& mean
       const float a = view.a0 + (static_cast<float>(i) + 0.5f) * da;
       float u = 0.f, v = 0.f;
       const int g = sample_ray(bgr, view.z + a * view.x + b * view.y, &u, &v);
-      if (g < 0) continue;
+      if (g < 0 || (use_hidden && on_hidden(hidden, u, v))) continue;
       ++n;
       within += std::abs(static_cast<float>(g) - grey_bilinear(mean, u, v)) <= grey_bilinear(threshold, u, v) ? 1 : 0;
     }

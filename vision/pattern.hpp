@@ -87,15 +87,19 @@ class PatternExtractor {
   // Is the target of `reference` still at its place? Samples the image around the reference's view and returns
   // the best ncc_on() over shifts of up to `max_shift` samples in each direction (a person never stops exactly
   // where they were last segmented); `best` receives the view at the best shift.
+  // Samples on `hidden` (CV_8UC1 nonzero, e.g. the robot mask; may be empty) are not used: the arm standing
+  // still matches itself, which says nothing about a person.
   [[nodiscard]] float match_nearby(const cv::Mat& bgr, const Pattern& reference, int max_shift,
-                                   PatternView& best) const noexcept;
+                                   PatternView& best, const cv::Mat1b& hidden = cv::Mat1b()) const noexcept;
 
   // Share of the foreground samples of `reference`, taken at `view`, where the frame lies within the
   // background model: |grey(bgr) - grey(mean)| <= grey(threshold) (mean: the model's CV_8UC3 mean, threshold: its
   // CV_8UC3 k sigma). 1 means the place shows the background, whatever the pattern's correlation says; 0 when
   // nothing could be sampled.
+  // Samples on `hidden` do not count (the model does not know the pixels behind the robot).
   [[nodiscard]] float background_share(const cv::Mat& bgr, const cv::Mat& mean, const cv::Mat& threshold,
-                                       const Pattern& reference, const PatternView& view) const noexcept;
+                                       const Pattern& reference, const PatternView& view,
+                                       const cv::Mat1b& hidden = cv::Mat1b()) const noexcept;
 
   [[nodiscard]] const Kb4CameraF& camera() const noexcept { return camf_; }
 

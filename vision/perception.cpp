@@ -357,7 +357,7 @@ Expected<PerceptionStep, PerceptionError> PerceptionPipeline::process(const cv::
 
   if (step.detection_valid) {
     const auto ts = tracker_.update(blobs, blob_patterns_, bgr, patterns_, t, appearance_unreliable,
-                                    bg_.mean_image(), bg_.threshold_image());
+                                    bg_.mean_image(), bg_.threshold_image(), robot_mask);
     if (!ts) return unexpected(PerceptionError::kTimeNotIncreasing);
     step.track_overflow = ts->overflow;
   }

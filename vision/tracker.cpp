@@ -102,8 +102,10 @@ double Tracker::likelihood(const Track& tr, const cv::Point2f& pred, const Blob&
 Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& blobs, const BlobPatterns& patterns,
                                                     const cv::Mat& bgr, const PatternExtractor& extractor,
                                                     MonoTime t, bool appearance_unreliable,
-                                                    const cv::Mat& model_mean, const cv::Mat& model_threshold) {
+                                                    const cv::Mat& model_mean, const cv::Mat& model_threshold,
+                                                    const cv::Mat1b& robot_mask) {
   if (patterns.size() != blobs.size()) return unexpected(TrackerError::kBadInput);
+  if (!robot_mask.empty() && robot_mask.size() != bgr.size()) return unexpected(TrackerError::kBadInput);
   if (started_ && !(t > last_t_)) return unexpected(TrackerError::kTimeNotIncreasing);
   const double dt = started_ ? seconds(t - last_t_) : 0.0;
   started_ = true;
@@ -269,11 +271,12 @@ Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& 
         if (tr.has_pattern && !tr.artefact) {
           // Still there? Compare its remembered image with the image at the same place now.
           PatternView at;
-          tr.match_ncc = extractor.match_nearby(bgr, tr.pattern, p_.hold_search, at);
+          tr.match_ncc = extractor.match_nearby(bgr, tr.pattern, p_.hold_search, at, robot_mask);
           held = static_cast<double>(tr.match_ncc) >= p_.hold_ncc;
           if (held && !model_mean.empty()) {
             // The correlation ignores gain and offset: is there an object at all, or only the background?
-            tr.background_share = extractor.background_share(bgr, model_mean, model_threshold, tr.pattern, at);
+            tr.background_share =
+                extractor.background_share(bgr, model_mean, model_threshold, tr.pattern, at, robot_mask);
             if (static_cast<double>(tr.background_share) >= p_.absent_share) {
               held = false;
               if (!travelled(tr)) tr.artefact = true;

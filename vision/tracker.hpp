@@ -127,13 +127,16 @@ class Tracker {
   // One frame. appearance_unreliable: the light just changed (brightness and colour features are ignored).
   // bgr: the frame, for the hold test of unmatched tracks. model_mean, model_threshold: the background model's
   // mean and k sigma (CV_8UC3, BackgroundModel::mean_image / threshold_image) for the hold test's positive
-  // evidence, or empty (no such test).
+  // evidence, or empty (no such test). robot_mask (CV_8UC1, may be empty): the hold test uses no pixel of the robot
+  // (the arm standing still matches its own image and differs from the model, which never learnt it there:
+  // session 13, a track held on the arm for 190 s in the soak scene).
   [[nodiscard]] Expected<TrackerStep, TrackerError> update(const BlobExtractor::Blobs& blobs,
                                                            const BlobPatterns& patterns, const cv::Mat& bgr,
                                                            const PatternExtractor& extractor, MonoTime t,
                                                            bool appearance_unreliable,
                                                            const cv::Mat& model_mean = cv::Mat(),
-                                                           const cv::Mat& model_threshold = cv::Mat());
+                                                           const cv::Mat& model_threshold = cv::Mat(),
+                                                           const cv::Mat1b& robot_mask = cv::Mat1b());
 
   [[nodiscard]] const Tracks& tracks() const noexcept { return tracks_; }
   void clear() noexcept { tracks_.clear(); }

@@ -305,6 +305,58 @@ TEST(Tracker, HoldsAStoppedUndetectedPersonWhileTheyAreThere) {
   EXPECT_EQ(tr.tracks().size(), 0u);
 }
 
+// The hold test's positive evidence comes from pixels that are not the robot. A place the robot mask covers shows
+// the arm, which (standing still) matches its own image and is no sign of a person: a track whose pattern lies
+// wholly on it is not held, coasts and is removed after the occlusion timeout. A person the arm hides in part is
+// still held by the part that shows.
+TEST(Tracker, HoldsOnlyOnPixelsThatAreNotTheRobot) {
+  const cv::Rect stop(260, 150, 24, 60);
+  for (const bool whole : {true, false}) {
+    Scene s;
+    TrackerParams p;
+    Tracker tr = make_tracker(p);
+    int f = 0;
+    for (; f < 10; ++f) {
+      s.begin();
+      s.target(cv::Rect(stop.x - 3 * (10 - f), stop.y, 24, 60), kRed, kSkin);
+      s.finish();
+      ASSERT_TRUE(tr.update(s.blobs, s.patterns, s.image, s.pe, test::frame_time(f), false));
+    }
+    ASSERT_EQ(tr.tracks().size(), 1u);
+    cv::Mat1b robot(480, 640, static_cast<std::uint8_t>(0));
+    const cv::Rect margin(stop.x - 8, stop.y - 8, stop.width + 16, stop.height + 16);
+    robot(whole ? margin : cv::Rect(margin.x, margin.y, margin.width, margin.height / 2)).setTo(255);
+    const int covered = f;
+    const int timeout_frames = static_cast<int>(p.occlusion_timeout_s * 30.0);
+    for (; f < covered + timeout_frames + 10; ++f) {
+      s.begin();
+      s.target(stop, kRed, kSkin, /*detected=*/false);  // the image stays as it was: the arm standing still
+      s.finish();
+      ASSERT_TRUE(tr.update(s.blobs, s.patterns, s.image, s.pe, test::frame_time(f), false, cv::Mat(), cv::Mat(),
+                            robot));
+      if (!whole) {
+        ASSERT_EQ(tr.tracks().size(), 1u) << f;
+        ASSERT_EQ(tr.tracks()[0].support, TrackSupport::kHeld) << f;
+      } else if (f == covered) {
+        ASSERT_EQ(tr.tracks().size(), 1u);
+        EXPECT_EQ(tr.tracks()[0].support, TrackSupport::kCoasting);
+      }
+    }
+    if (whole) {
+      EXPECT_EQ(tr.tracks().size(), 0u);
+    }
+  }
+  Scene s;
+  Tracker tr = make_tracker();
+  s.begin();
+  s.finish();
+  EXPECT_EQ(tr.update(s.blobs, s.patterns, s.image, s.pe, test::frame_time(0), false, cv::Mat(), cv::Mat(),
+                      cv::Mat1b(10, 10, static_cast<std::uint8_t>(0)))
+                .error(),
+            TrackerError::kBadInput)
+      << "a robot mask of another size";
+}
+
 TEST(Tracker, ReportsOverflowAndBadInput) {
   Scene s;
   Tracker tr = make_tracker();
