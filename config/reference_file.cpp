@@ -1,10 +1,12 @@
 #include "config/reference_file.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <sstream>
+#include <vector>
 
 #include "config/daemon_config.hpp"
 
@@ -197,7 +199,7 @@ ReferenceRecorder::ReferenceRecorder(int width, int height) : w_(width), h_(heig
   for (std::size_t c = 0; c < 2; ++c) {
     sum_[c] = cv::Mat::zeros(height, width, CV_64FC3);
     sum2_[c] = cv::Mat::zeros(height, width, CV_64FC3);
-    known_[c] = cv::Mat1b(height, width, static_cast<std::uint8_t>(255));
+    seen_[c] = cv::Mat1i(height, width, 0);
   }
 }
 
@@ -206,9 +208,13 @@ bool ReferenceRecorder::add(std::size_t camera, const cv::Mat& bgr, const cv::Ma
   if (!robot_mask.empty() && robot_mask.size() != bgr.size()) return false;
   cv::Mat f;
   bgr.convertTo(f, CV_64FC3);
+  // Only frames in which the arm does not cover the pixel describe its background.
+  if (!robot_mask.empty()) f.setTo(cv::Scalar::all(0), robot_mask);
   sum_[camera] += f;
   sum2_[camera] += f.mul(f);
-  if (!robot_mask.empty()) known_[camera].setTo(0, robot_mask);
+  cv::Mat1i uncovered(h_, w_, 1);
+  if (!robot_mask.empty()) uncovered.setTo(0, robot_mask);
+  seen_[camera] += uncovered;
   ++n_[camera];
   return true;
 }
@@ -225,16 +231,27 @@ Expected<CommissioningReference, ReferenceError> ReferenceRecorder::finish(std::
   r.created_unix_s = created_unix_s;
   r.frames = std::min(n_[0], n_[1]);
   for (std::size_t c = 0; c < 2; ++c) {
-    const double n = n_[c];
-    cv::Mat mean = sum_[c] / n;
-    cv::Mat var = sum2_[c] / n - mean.mul(mean);
+    // Known where the empty background was seen (not behind the arm) in at least 2 frames and a quarter of the
+    // recording: the arm may move while the installer records, and a pixel it covered for a moment is still
+    // measured by the other frames (a pixel known nowhere is learnt from the first frame that shows it, even if
+    // a person stands there).
+    const std::uint32_t min_seen = std::max<std::uint32_t>(2u, (n_[c] + 3u) / 4u);
+    cv::Mat n;
+    seen_[c].convertTo(n, CV_64F);
+    cv::Mat n3;
+    cv::merge(std::vector<cv::Mat>{n, n, n}, n3);
+    cv::Mat n3safe = cv::max(n3, 1.0);
+    cv::Mat mean = sum_[c] / n3safe;
+    cv::Mat var = sum2_[c] / n3safe - mean.mul(mean);
     var = cv::max(var, 0.0);
     cv::Mat sd;
     cv::sqrt(var, sd);
     mean.convertTo(r.cameras[c].mean, CV_32FC3);
     sd.convertTo(r.cameras[c].sigma, CV_32FC3);
     r.cameras[c].sigma = cv::min(r.cameras[c].sigma, 255.0);
-    r.cameras[c].known = known_[c].clone();
+    cv::Mat1b known;
+    cv::compare(seen_[c], static_cast<int>(min_seen), known, cv::CMP_GE);
+    r.cameras[c].known = known;
     r.cameras[c].name = names[c].substr(0, kMaxName);
   }
   return r;

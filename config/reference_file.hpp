@@ -31,7 +31,7 @@ struct CameraReference {
   std::string name;
   cv::Mat mean;    // CV_32FC3, BGR grey levels
   cv::Mat sigma;   // CV_32FC3
-  cv::Mat1b known; // 255 where the empty background was seen in every frame (not the arm)
+  cv::Mat1b known; // 255 where the empty background was seen (not behind the arm) in enough frames (recorder)
 };
 
 struct CommissioningReference {
@@ -71,8 +71,9 @@ struct ReferenceExpectation {
                                                                               const ReferenceExpectation& expect,
                                                                               const std::string& name);
 
-// Accumulates N frames of the empty workspace per camera into a reference (mean, sigma over the frames; a pixel
-// inside the robot mask in any frame is unknown). Recording tool only (allocates).
+// Accumulates N frames of the empty workspace per camera into a reference: per pixel the mean and sigma over the
+// frames in which the robot mask did not cover it; known where that is at least 2 frames and a quarter of N.
+// Recording tool only (allocates).
 class ReferenceRecorder {
  public:
   ReferenceRecorder(int width, int height);
@@ -86,7 +87,7 @@ class ReferenceRecorder {
  private:
   int w_, h_;
   std::array<cv::Mat, 2> sum_, sum2_;
-  std::array<cv::Mat1b, 2> known_;
+  std::array<cv::Mat1i, 2> seen_;  // frames in which each pixel was outside the robot mask
   std::array<std::uint32_t, 2> n_{0, 0};
 };
 

@@ -198,4 +198,32 @@ TEST(ReferenceRecorder, MeanAndPopulationSigmaOfTheFramesAndTheArmUnknown) {
   EXPECT_FALSE(one.finish(kCal, 0, {"a", "b"}));  // fewer than 2 frames per camera
 }
 
+// The arm moves while the reference is recorded: a pixel it covers in some frames is measured by the others (mean
+// and sigma over those frames only), and is known when they are at least 2 and a quarter of the recording. Before
+// session 12 any cover made the pixel unknown, and a person standing there from the first frame was learnt as
+// background (present_at_start: the head next to the arm's path, camera 1).
+TEST(ReferenceRecorder, APixelTheArmCoversInSomeFramesIsMeasuredByTheOthers) {
+  config::ReferenceRecorder rec(kW, kH);
+  const cv::Point brief(2, 1), mostly(5, 3);  // covered in 1 of 8 frames; in 7 of 8
+  const int values[8] = {10, 20, 30, 200, 40, 50, 60, 70};
+  for (int f = 0; f < 8; ++f) {
+    cv::Mat1b arm(kH, kW, static_cast<std::uint8_t>(0));
+    if (f == 3) arm(brief) = 255;  // the arm passes over `brief` once (value 200 there is the arm)
+    if (f != 0) arm(mostly) = 255;
+    for (std::size_t c = 0; c < 2; ++c)
+      ASSERT_TRUE(rec.add(c, cv::Mat(kH, kW, CV_8UC3, cv::Scalar::all(values[f])), arm));
+  }
+  auto r = rec.finish(kCal, 0, {"a", "b"});
+  ASSERT_TRUE(r) << r.error().message;
+  // `brief`: the 7 frames without the arm, 10..70 without 200: mean 40, population sigma 20.
+  EXPECT_EQ(r->cameras[0].known(brief), 255);
+  EXPECT_NEAR(r->cameras[0].mean.at<cv::Vec3f>(brief)[1], 40.0f, 1e-4f);
+  EXPECT_NEAR(r->cameras[0].sigma.at<cv::Vec3f>(brief)[1], 20.0f, 1e-4f);
+  // `mostly`: seen in 1 frame, below 2 and below a quarter of 8: unknown.
+  EXPECT_EQ(r->cameras[1].known(mostly), 0);
+  // Never covered: all 8 frames.
+  EXPECT_EQ(r->cameras[0].known(0, 0), 255);
+  EXPECT_NEAR(r->cameras[0].mean.at<cv::Vec3f>(0, 0)[0], (10 + 20 + 30 + 200 + 40 + 50 + 60 + 70) / 8.0f, 1e-4f);
+}
+
 }  // namespace

@@ -326,11 +326,20 @@ int run_safety(const SafetyOptions& o) {
       if (prev_out != safety::SafetyState::kFault || d.cause != prev_cause) faults.push_back({now.seconds(), d.cause});
     }
     if (!o.dump_dir.empty() && f >= o.dump_from && (f - o.dump_from) % o.dump_every == 0) dump_chain(o.dump_dir, f, *chain, out);
-    if (o.trace)
-      std::fprintf(stderr, "f %lld t %.3f %s cause %s set %u min_mm %d truth %.3f persons %zu valid %d in_view %zu\n",
+    if (o.trace) {
+      // Background events per camera: G global change, R return to the previous model, B phase 1 (building).
+      char bg[2][4];
+      for (std::size_t c = 0; c < 2; ++c) {
+        const vision::BackgroundStep& b = chain->result().perception[c].background;
+        std::snprintf(bg[c], sizeof bg[c], "%c%c%c", b.global_change ? 'G' : '-', b.returned_to_previous ? 'R' : '-',
+                      b.phase == vision::BackgroundPhase::kBuilding ? 'B' : '-');
+      }
+      std::fprintf(stderr,
+                   "f %lld t %.3f %s cause %s set %u min_mm %d truth %.3f persons %zu valid %d in_view %zu bg %s %s\n",
                    static_cast<long long>(f), now.seconds(), safety::to_string(s), hex(d.cause).c_str(),
                    static_cast<unsigned>(d.field_set), d.min_distance_mm, min_truth, in.persons.size(),
-                   in.evidence_valid ? 1 : 0, in_view);
+                   in.evidence_valid ? 1 : 0, in_view, bg[0], bg[1]);
+    }
     prev_out = s;
     prev_cause = d.cause;
   }
