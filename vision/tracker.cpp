@@ -56,8 +56,13 @@ inline cv::Rect shifted(const cv::Rect& r, const cv::Point2f& by) {
 
 // Travelled: moved more than artefact_max_travel of the largest extent it ever had. A blinking object's blobs
 // shrink and wander inside its outline while the model learns it; a person who walks leaves their footprint.
+// Or ranged over more than that and over twice its current size: a person who walked away and back, or whose
+// largest extent came from a merged blob; a flickering fragment jitters within its own size.
 bool Tracker::travelled(const Track& tr) const noexcept {
-  return static_cast<double>(tr.travel_px) >= p_.artefact_max_travel * static_cast<double>(tr.extent_px);
+  const double reach = p_.artefact_max_travel * static_cast<double>(tr.extent_px);
+  const double size = static_cast<double>(std::max(tr.box.width, tr.box.height));
+  return static_cast<double>(tr.travel_px) >= reach ||
+         (static_cast<double>(tr.range_px) >= reach && static_cast<double>(tr.range_px) >= 2.0 * size);
 }
 
 namespace {
@@ -228,6 +233,10 @@ Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& 
     tr.relit = b.relit;
     const cv::Point2f d = tr.centroid - tr.origin;
     tr.travel_px = std::max(tr.travel_px, std::sqrt(d.dot(d)));
+    tr.range_lo = cv::Point2f(std::min(tr.range_lo.x, tr.centroid.x), std::min(tr.range_lo.y, tr.centroid.y));
+    tr.range_hi = cv::Point2f(std::max(tr.range_hi.x, tr.centroid.x), std::max(tr.range_hi.y, tr.centroid.y));
+    const cv::Point2f rd = tr.range_hi - tr.range_lo;
+    tr.range_px = std::sqrt(rd.dot(rd));
     // A blinking screen flickers (or is relit) in place; a person who paced over the same pixels has travelled.
     tr.extent_px = std::max(tr.extent_px, static_cast<float>(std::max(b.box.width, b.box.height)));
     tr.artefact = (static_cast<double>(b.dynamic_share) >= p_.artefact_dynamic_share || b.relit) && !travelled(tr);
@@ -330,6 +339,8 @@ Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& 
     slot->box = b.box;
     slot->centroid = b.centroid;
     slot->origin = b.centroid;
+    slot->range_lo = b.centroid;
+    slot->range_hi = b.centroid;
     slot->extent_px = static_cast<float>(std::max(b.box.width, b.box.height));
     slot->area = static_cast<float>(b.area);
     slot->born = slot->last_detected = slot->last_supported = t;

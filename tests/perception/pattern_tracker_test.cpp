@@ -357,6 +357,39 @@ TEST(Tracker, HoldsOnlyOnPixelsThatAreNotTheRobot) {
       << "a robot mask of another size";
 }
 
+// A person is not an artefact because their pixels flicker: one who ranged widely stays a person even when their
+// largest extent came from a merged blob and they never got far from where they were born (session 13, the soak
+// scene: a person reported for 27 s became an "artefact" while walking toward the robot). A fragment flickering in
+// place stays an artefact.
+TEST(Tracker, APersonWhoRangedIsNoArtefactWhenTheirPixelsFlicker) {
+  for (const bool walks : {true, false}) {
+    Scene s;
+    Tracker tr = make_tracker();
+    const int w = 24, h = 60, y = 200;
+    int f = 0;
+    const auto frame = [&](const cv::Rect& box, float dyn) {
+      s.begin();
+      s.target(box, kRed, kSkin);
+      s.blobs[0].dynamic_share = dyn;
+      s.finish();
+      ASSERT_TRUE(tr.update(s.blobs, s.patterns, s.image, s.pe, test::frame_time(f++), false));
+    };
+    const int x0 = 300;
+    // Close to the lens for a moment, in place: its blob grows to 180 px and back (the largest extent).
+    for (int k = 0; k < 5; ++k) frame(cv::Rect(x0, y, w, h), 0.f);
+    for (int k = 0; k <= 20; ++k) {
+      const int g = 6 * (10 - std::abs(10 - k));  // 0 .. 60 .. 0
+      frame(cv::Rect(x0 - g, y - g, w + 2 * g, h + 2 * g), 0.f);
+    }
+    // Walks 80 px to one side and 80 px to the other (never 90 px, half that extent, from the origin), or jitters
+    // by 3 px; then flickers (dynamic share 0.9) while it keeps going.
+    for (int k = 0; k <= 80; k += 4) frame(cv::Rect(x0 - (walks ? k : k % 3), y, w, h), 0.f);
+    for (int k = -80; k <= 80; k += 4) frame(cv::Rect(x0 + (walks ? k : k % 3), y, w, h), k > 40 ? 0.9f : 0.f);
+    ASSERT_EQ(tr.tracks().size(), 1u);
+    EXPECT_EQ(tr.tracks()[0].artefact, !walks) << (walks ? "the person who ranged" : "the fragment in place");
+  }
+}
+
 TEST(Tracker, ReportsOverflowAndBadInput) {
   Scene s;
   Tracker tr = make_tracker();

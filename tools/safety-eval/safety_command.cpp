@@ -143,11 +143,11 @@ void dump_chain(const std::string& dir, std::int64_t f, const safety::PersonChai
   for (std::size_t c = 0; c < 2; ++c)
     for (const vision::Track& tr : chain.perception(c).tracks())
       std::fprintf(stderr, "dump f %lld cam %zu track %u conf %d art %d support %s box %d,%d %dx%d area %.0f "
-                   "travel %.1f dyn %.2f relit %d bgshare %.2f age %.1f s\n",
+                   "travel %.1f extent %.1f dyn %.2f relit %d bgshare %.2f age %.1f s\n",
                    static_cast<long long>(f), c, tr.id, tr.confirmed ? 1 : 0, tr.artefact ? 1 : 0,
                    vision::to_string(tr.support), tr.box.x, tr.box.y, tr.box.width, tr.box.height,
                    static_cast<double>(tr.area), static_cast<double>(tr.travel_px),
-                   static_cast<double>(tr.dynamic_share), tr.relit ? 1 : 0, static_cast<double>(tr.background_share),
+                   static_cast<double>(tr.extent_px), static_cast<double>(tr.dynamic_share), tr.relit ? 1 : 0, static_cast<double>(tr.background_share),
                    static_cast<double>((chain.result().t - tr.born).count()) * 1e-9);
   for (std::size_t c = 0; c < 2; ++c) {
     const auto& blobs = chain.perception(c).blobs();
