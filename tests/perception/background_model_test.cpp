@@ -377,32 +377,9 @@ TEST(BackgroundModel, AGradualReturnOfTheSceneReturnsToTheKeptModel) {
   }
 }
 
-// A light switched on that stays is never explained by the model of the dark room: the sweep does not return.
-TEST(BackgroundModel, TheSweepDoesNotReturnToAnotherLight) {
-  const cv::Size size(96, 64);
-  BackgroundParams p;
-  p.build_duration_s = 0.5;
-  BackgroundModel m = make(p, size);
-  cv::Mat1b out;
-  const cv::Mat3b bg = test::textured_background(size);
-  cv::Mat3b lit;
-  bg.convertTo(lit, CV_8UC3, 1.5, 20.0);
-  int f = 0;
-  for (; f < 40; ++f) ASSERT_TRUE(m.process(bg, frame_time(f), {}, out));
-  bool changed = false, returned = false;
-  for (int k = 0; k < 10 * p.return_check_frames; ++k, ++f) {
-    auto s = m.process(lit, frame_time(f), {}, out);
-    ASSERT_TRUE(s);
-    changed = changed || s->global_change;
-    returned = returned || s->returned_to_previous;
-  }
-  EXPECT_TRUE(changed);
-  EXPECT_FALSE(returned);
-  EXPECT_EQ(count(out), 0);
-}
-
 // The return is only to a model that explains the frame: a new light that stays is rebuilt as usual (and the
-// model of the light before it is kept), and coming back to that light returns to its model.
+// model of the light before it is kept; the sweep does not return to it either), and coming back to that light
+// returns to its model.
 TEST(BackgroundModel, ReturnsOnlyToAModelThatExplainsTheFrame) {
   const cv::Size size(96, 64);
   BackgroundParams p;
@@ -426,7 +403,10 @@ TEST(BackgroundModel, ReturnsOnlyToAModelThatExplainsTheFrame) {
   (void)run(bg, 40);
   auto s = run(light_a, 40);  // a new light: rebuilt (the first model is kept)
   EXPECT_TRUE(s.front().global_change);
-  EXPECT_FALSE(s.front().returned_to_previous);
+  // 40 frames span a whole sweep of the kept model's test (return_check_frames): the old light never explains it.
+  ASSERT_GT(40, p.return_check_frames);
+  for (const BackgroundStep& st : s) EXPECT_FALSE(st.returned_to_previous);
+  EXPECT_EQ(count(out), 0);
   EXPECT_EQ(m.phase(), BackgroundPhase::kDetecting);
   s = run(light_b, 40);  // another one: the first model does not explain it; the model of light A is kept
   EXPECT_TRUE(s.front().global_change);
