@@ -268,6 +268,16 @@ TEST(Tracker, SurvivesOcclusionForTheConfiguredTime) {
   }
 }
 
+// A target walks in from the left over 10 frames (f = 0..9, detected) and stops at `stop` (24 x 60).
+void walk_in_to(Scene& s, Tracker& tr, const cv::Rect& stop, int& f) {
+  for (; f < 10; ++f) {
+    s.begin();
+    s.target(cv::Rect(stop.x - 3 * (10 - f), stop.y, 24, 60), kRed, kSkin);
+    s.finish();
+    ASSERT_TRUE(tr.update(s.blobs, s.patterns, s.image, s.pe, test::frame_time(f), false));
+  }
+}
+
 // A person who stops while only frame differencing runs gives no blob; the track is held as long as the
 // image still shows them (here 60 s), and released once they are gone.
 TEST(Tracker, HoldsAStoppedUndetectedPersonWhileTheyAreThere) {
@@ -275,12 +285,7 @@ TEST(Tracker, HoldsAStoppedUndetectedPersonWhileTheyAreThere) {
   Tracker tr = make_tracker();
   const cv::Rect stop(260, 150, 24, 60);
   int f = 0;
-  for (; f < 10; ++f) {
-    s.begin();
-    s.target(cv::Rect(stop.x - 3 * (10 - f), stop.y, 24, 60), kRed, kSkin);
-    s.finish();
-    ASSERT_TRUE(tr.update(s.blobs, s.patterns, s.image, s.pe, test::frame_time(f), false));
-  }
+  walk_in_to(s, tr, stop, f);
   const std::uint32_t id = tr.tracks()[0].id;
   for (; f < 10 + 60 * 30; ++f) {
     s.begin();
@@ -316,12 +321,7 @@ TEST(Tracker, HoldsOnlyOnPixelsThatAreNotTheRobot) {
     TrackerParams p;
     Tracker tr = make_tracker(p);
     int f = 0;
-    for (; f < 10; ++f) {
-      s.begin();
-      s.target(cv::Rect(stop.x - 3 * (10 - f), stop.y, 24, 60), kRed, kSkin);
-      s.finish();
-      ASSERT_TRUE(tr.update(s.blobs, s.patterns, s.image, s.pe, test::frame_time(f), false));
-    }
+    walk_in_to(s, tr, stop, f);
     ASSERT_EQ(tr.tracks().size(), 1u);
     cv::Mat1b robot(480, 640, static_cast<std::uint8_t>(0));
     const cv::Rect margin(stop.x - 8, stop.y - 8, stop.width + 16, stop.height + 16);
