@@ -28,7 +28,7 @@ bool BackgroundParams::valid() const noexcept {
          finite_pos(build_time_constant_s) && finite_pos(time_constant_s) && global_change_fraction > 0.0 &&
          global_change_fraction <= 1.0 && min_background_share >= 0.0 && min_background_share <= 1.0 &&
          rebuild_reference_max_mismatch >= 0.0 && rebuild_reference_max_mismatch <= 1.0 &&
-         return_check_frames >= 0 && return_check_frames <= 3600 &&
+         return_check_frames >= 0 && return_check_frames <= 3600 && keep_margin_px >= -1 && keep_margin_px <= 32 &&
          update_row_stride >= 1 && update_row_stride <= 64 && std::isfinite(nominal_frame_interval_s) &&
          nominal_frame_interval_s >= 0.0 && nominal_frame_interval_s <= 10.0 &&
          frame_diff_lag >= 1 && frame_diff_lag <= 30 && flicker_step >= 1 && flicker_step <= 255 &&
@@ -660,10 +660,20 @@ bool ring_gain(const cv::Mat& bgr, const std::vector<float>& mu, const cv::Mat1b
   return true;
 }
 
+// Any nonzero pixel of m within the (2r+1)^2 square around (x, y)? Only at global changes, on kept boxes.
+bool near_nonzero(const cv::Mat1b& m, int x, int y, int r) noexcept {
+  for (int yy = std::max(0, y - r); yy <= std::min(m.rows - 1, y + r); ++yy) {
+    const std::uint8_t* row = m.ptr<std::uint8_t>(yy);
+    for (int xx = std::max(0, x - r); xx <= std::min(m.cols - 1, x + r); ++xx)
+      if (row[xx] != 0) return true;
+  }
+  return false;
+}
+
 }  // namespace
 
 void BackgroundModel::initialise(const cv::Mat& bgr, MonoTime t, const cv::Mat1b& hidden,
-                                 std::span<const cv::Rect> keep) noexcept {
+                                 std::span<const cv::Rect> keep, const cv::Mat1b& keep_pixels) noexcept {
   const int h = valid_.rows, w = valid_.cols;
   const cv::Rect all(0, 0, w, h);
   const float v0 = static_cast<float>(p_.sigma_init * p_.sigma_init);
@@ -679,10 +689,13 @@ void BackgroundModel::initialise(const cv::Mat& bgr, MonoTime t, const cv::Mat1b
     const cv::Rect ring = cv::Rect(box.x - 8, box.y - 8, box.width + 16, box.height + 16) & all;
     std::array<float, 3> g{};
     const bool have_gain = initialised_ && ring_gain(bgr, mu_, valid_, hidden, box, ring, g);
+    const int r = p_.keep_margin_px;
+    const bool by_pixels = r >= 0 && !keep_pixels.empty();
     for (int y = box.y; y < box.y + box.height; ++y) {
       std::uint8_t* st = state_.ptr<std::uint8_t>(y);
       for (int x = box.x; x < box.x + box.width; ++x) {
         if (st[x] != kPending) continue;  // overlapping boxes: carried once
+        if (by_pixels && !near_nonzero(keep_pixels, x, y, r)) continue;  // rebuilt from the frame below
         if (!have_gain) {
           st[x] = kUnseen;
           continue;
@@ -938,10 +951,13 @@ float BackgroundModel::variance_at(int row, int col, int channel) const noexcept
 Expected<BackgroundStep, BackgroundError> BackgroundModel::process(const cv::Mat& bgr, MonoTime t,
                                                                    const cv::Mat1b& no_update,
                                                                    cv::Mat1b& raw_foreground, const cv::Mat1b& hidden,
-                                                                   std::span<const cv::Rect> keep) {
+                                                                   std::span<const cv::Rect> keep,
+                                                                   const cv::Mat1b& keep_pixels) {
   if (bgr.type() != CV_8UC3) return unexpected(BackgroundError::kBadImageType);
   if (bgr.size() != valid_.size()) return unexpected(BackgroundError::kBadImageSize);
   if (!no_update.empty() && (no_update.type() != CV_8UC1 || no_update.size() != valid_.size()))
+    return unexpected(BackgroundError::kBadMask);
+  if (!keep_pixels.empty() && (keep_pixels.type() != CV_8UC1 || keep_pixels.size() != valid_.size()))
     return unexpected(BackgroundError::kBadMask);
   if (!hidden.empty() && (hidden.type() != CV_8UC1 || hidden.size() != valid_.size()))
     return unexpected(BackgroundError::kBadMask);
@@ -1083,7 +1099,7 @@ Expected<BackgroundStep, BackgroundError> BackgroundModel::process(const cv::Mat
       // (see rebuild_reference_max_mismatch).
       const bool from_ref = have_reference_ && p_.rebuild_reference_max_mismatch > 0.0 &&
                             start_from_reference(bgr, t, hidden) && blend_reference_with_frame(bgr, hidden, keep);
-      if (!from_ref) initialise(bgr, t, hidden, keep);
+      if (!from_ref) initialise(bgr, t, hidden, keep, keep_pixels);
       step.rebuilt_from_reference = from_ref;
     }
     step.foreground_pixels = 0;

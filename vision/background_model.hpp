@@ -98,6 +98,13 @@ struct BackgroundParams {
   // (session 10: the soak's crowd scene loses people after a cover this way). Costs a copy of the model's
   // statistics (27 bytes per pixel), allocated at creation; copied only at global changes.
   bool return_to_previous_model = true;
+  // At a global change, only the pixels of a kept box within this many pixels of the caller's last foreground
+  // (keep_pixels in process) are carried; the rest of the box is rebuilt from the frame like the scene around
+  // it. One gain per channel is right for the light around a box but not across a large box (a lamp switched off
+  // leaves the window side lit): carried background beside the person then stays foreground, and since a track's
+  // box is never learnt, the person's blob keeps that halo until the light comes back (light_switch, session 14).
+  // The margin covers the person's edge that the caller's morphology trims. -1: carry whole boxes.
+  int keep_margin_px = 4;
   // ... and without a second global change: while a kept model exists, a slice of rows is tested against it per
   // frame (the same rule), so every this many frames the whole frame has been; when the kept model explains it,
   // the model returns to it at the next frame. A change that comes back gradually is no second global change:
@@ -196,11 +203,14 @@ class BackgroundModel {
   // that shows them, so the arm's start pose leaves no ghost.
   // keep: boxes the caller still tracks (people). If this frame is a global change, their statistics are
   // carried to the new light by the gain measured around them instead of being rebuilt from the frame.
+  // keep_pixels: CV_8UC1 or empty; nonzero where the caller last saw its people (its last foreground). Inside
+  // the keep boxes only pixels within keep_margin_px of it are carried (empty: the whole boxes).
   [[nodiscard]] Expected<BackgroundStep, BackgroundError> process(const cv::Mat& bgr, MonoTime t,
                                                                   const cv::Mat1b& no_update,
                                                                   cv::Mat1b& raw_foreground,
                                                                   const cv::Mat1b& hidden = cv::Mat1b(),
-                                                                  std::span<const cv::Rect> keep = {});
+                                                                  std::span<const cv::Rect> keep = {},
+                                                                  const cv::Mat1b& keep_pixels = cv::Mat1b());
 
   // Commissioning reference: the empty workspace (per-pixel mean and sigma, CV_32FC3 or 8-bit mean without
   // sigma; known: CV_8UC1, nonzero where the reference saw the background, e.g. not behind the arm). The next
@@ -248,7 +258,8 @@ class BackgroundModel {
 
  private:
   BackgroundModel() = default;
-  void initialise(const cv::Mat& bgr, MonoTime t, const cv::Mat1b& hidden, std::span<const cv::Rect> keep) noexcept;
+  void initialise(const cv::Mat& bgr, MonoTime t, const cv::Mat1b& hidden, std::span<const cv::Rect> keep,
+                  const cv::Mat1b& keep_pixels = cv::Mat1b()) noexcept;
   [[nodiscard]] bool start_from_reference(const cv::Mat& bgr, MonoTime t, const cv::Mat1b& hidden) noexcept;
   // After start_from_reference on a global change: pixels that differ from the carried reference (outside
   // `keep`, not hidden) start from `bgr`. False (model unchanged otherwise) when too many differ.

@@ -228,8 +228,10 @@ Expected<PerceptionStep, PerceptionError> PerceptionPipeline::process(const cv::
   std::size_t nkeep = 0;
   for (const Track& tr : tracker_.tracks())
     if (tr.confirmed && !tr.artefact && nkeep < keep_.size()) keep_[nkeep++] = tr.box;
+  // final_ still holds the previous frame's people: at a global change only they (not their whole boxes) are
+  // carried.
   const auto bs = bg_.process(bgr, t, have_previous_ ? no_update_ : cv::Mat1b(), raw_, robot_mask,
-                              std::span<const cv::Rect>(keep_.data(), nkeep));
+                              std::span<const cv::Rect>(keep_.data(), nkeep), have_previous_ ? final_ : cv::Mat1b());
   if (!bs) {
     switch (bs.error()) {
       case BackgroundError::kTimeNotIncreasing: return unexpected(PerceptionError::kTimeNotIncreasing);

@@ -445,6 +445,73 @@ TEST(BackgroundModel, GlobalChangeRebuildsTheModel) {
   EXPECT_EQ(count(out), 0);
 }
 
+// A person standing in a tracked box through a light change that is not one gain across the box (a lamp on the
+// left switched off: the new light falls from 1.0 at the right edge to 0.5 at the left, a ramp of 0.125 over the
+// box's 24 px). Construction (96x64, textured room, no noise): the box B is 8 px wider than the person P on every
+// side and hard-protected from learning, as the pipeline protects a track's box; keep_pixels is P (the caller's
+// last foreground). The ring gain around B is right at B's centre and off by up to 0.06 at B's sides, 4-8 grey
+// levels on this room, beyond k sigma of a noise-free model. Expected: carrying only the pixels near P (margin
+// 4), the person stays foreground and no pixel of B farther than the margin from P is foreground; carrying the
+// whole box (keep_margin_px = -1) leaves a halo of carried background beside the person, for contrast.
+TEST(BackgroundModel, AGlobalChangeCarriesThePersonNotTheirWholeBox) {
+  const cv::Size size(96, 64);
+  const cv::Rect person(40, 20, 8, 24), box(32, 12, 24, 40);
+  const cv::Mat3b room = test::textured_background(size);
+  cv::Mat3b with_person = room.clone();
+  with_person(person).setTo(cv::Vec3b(40, 60, 170));
+  cv::Mat3b dimmed(size);
+  for (int y = 0; y < size.height; ++y)
+    for (int x = 0; x < size.width; ++x) {
+      const double g = 0.5 + 0.5 * x / (size.width - 1.0);
+      for (int ch = 0; ch < 3; ++ch)
+        dimmed(y, x)[ch] = cv::saturate_cast<std::uint8_t>(with_person(y, x)[ch] * g);
+    }
+  cv::Mat1b protect(size, static_cast<std::uint8_t>(0));
+  protect(box).setTo(255);
+  cv::Mat1b seen(size, static_cast<std::uint8_t>(0));
+  seen(person).setTo(255);
+  cv::Mat1b beside(size, static_cast<std::uint8_t>(0));  // B without P grown by the margin
+  beside(box).setTo(255);
+  beside(cv::Rect(person.x - 4, person.y - 4, person.width + 8, person.height + 8)).setTo(0);
+  const std::array<cv::Rect, 1> keep{box};
+  for (const int margin : {4, -1}) {
+    SCOPED_TRACE(margin);
+    BackgroundParams p;
+    p.build_duration_s = 0.5;
+    p.keep_margin_px = margin;
+    BackgroundModel m = make(p, size);
+    cv::Mat1b out;
+    int frame = 0;
+    for (; frame < 40; ++frame) ASSERT_TRUE(m.process(room, frame_time(frame), {}, out));
+    ASSERT_EQ(m.phase(), BackgroundPhase::kDetecting);
+    for (; frame < 50; ++frame) ASSERT_TRUE(m.process(with_person, frame_time(frame), protect, out, {}, keep, seen));
+    ASSERT_EQ(count(out(person)), person.area());
+    const auto s = m.process(dimmed, frame_time(frame++), protect, out, {}, keep, seen);
+    ASSERT_TRUE(s);
+    ASSERT_TRUE(s->global_change);
+    int person_fg = 0, beside_fg = 0;
+    for (int k = 0; k < 30; ++k) {
+      ASSERT_TRUE(m.process(dimmed, frame_time(frame++), protect, out, {}, keep, seen));
+      cv::Mat1b b;
+      cv::bitwise_and(out, beside, b);
+      person_fg = count(out(person));
+      beside_fg = count(b);
+      if (margin >= 0) {
+        EXPECT_EQ(person_fg, person.area()) << "frame " << frame;
+        EXPECT_EQ(beside_fg, 0) << "frame " << frame;
+      }
+    }
+    if (margin < 0) {
+      EXPECT_EQ(person_fg, person.area());
+      EXPECT_GT(beside_fg, count(beside) / 4);  // the halo
+    }
+  }
+  // keep_pixels of another size is refused.
+  BackgroundModel m = make(BackgroundParams{}, size);
+  cv::Mat1b out;
+  EXPECT_FALSE(m.process(room, frame_time(0), {}, out, {}, keep, cv::Mat1b(cv::Size(8, 8), static_cast<std::uint8_t>(0))));
+}
+
 // A global change with a commissioning reference: the model restarts from the reference carried by the new gain.
 // Construction (96x64, textured room, reference = the room with sigma 2): at frame 40 the light falls to 0.6x
 // (a gain), a "window" gets 60 grey levels more than the gain gives (light that is not a gain), the arm hides a
