@@ -71,14 +71,17 @@ struct DistanceOptions {
   SecondModeOption second_mode;  // experiment: BackgroundParams::second_mode_*; -1 = the product default
 };
 
-constexpr std::size_t kSources = 5;  // safety::NominalSource values
+constexpr std::size_t kSources = 6;  // safety::NominalSource values
 
 using Clock = std::chrono::steady_clock;
 
+// kNearestPointUnseen: a kNearestPoint instance whose true nearest body point lies outside both cameras' fields of
+// view (e.g. a foot below their horizon): no camera can measure that point, only the body's visible part.
 enum Cause : std::size_t { kNoTrack, kOneCamera, kWrongMatch, kHeldPixel, kTriangulation, kNearestPoint, kNoPoint,
-                           kCauses };
+                           kNearestPointUnseen, kCauses };
 constexpr std::array<const char*, kCauses> kCauseName{"no_track",      "one_camera",    "wrong_match", "held_pixel",
-                                                      "triangulation", "nearest_point", "no_point"};
+                                                      "triangulation", "nearest_point", "no_point",
+                                                      "nearest_point_unseen"};
 
 // The true person (1-based, 0 none) at or within search_px of px in one camera.
 int person_at(const sim::RenderedCamera& cam, const Eigen::Vector2d& px, int search_px = 4) {
@@ -157,8 +160,9 @@ int run_distance(const DistanceOptions& o) {
     if (o.trace) {
       std::fprintf(stderr, "f %lld truth", static_cast<long long>(f));
       for (const auto& tp : truth.people)
-        std::fprintf(stderr, " [d %.3f pos %.2f %.2f vis %d %d]", tp.min_distance_m, tp.position_m.x(),
-                     tp.position_m.y(), tp.visible_pixels[0], tp.visible_pixels[1]);
+        std::fprintf(stderr, " [d %.3f pos %.2f %.2f vis %d %d near %.2f %.2f %.2f]", tp.min_distance_m, tp.position_m.x(),
+                     tp.position_m.y(), tp.visible_pixels[0], tp.visible_pixels[1], tp.nearest_point_m.x(),
+                     tp.nearest_point_m.y(), tp.nearest_point_m.z());
       int miss[2] = {0, 0}, rob[2] = {0, 0};
       for (std::size_t c = 0; c < 2; ++c)
         for (int y = 0; y < out[c].labels.rows; ++y)
@@ -174,13 +178,13 @@ int run_distance(const DistanceOptions& o) {
                    miss[0], miss[1]);
       for (const auto& p : res.persons)
         std::fprintf(stderr, "    id %d cams %d tr %d %d px (%.1f %.1f) (%.1f %.1f) lo %.3f nom %.3f hi %.3f amb %d "
-                     "part %d pp %.2f %.2f %.2f lab %d %d tp %d src %s h %.2f\n", p.input.track_id, p.input.cameras, p.track[0], p.track[1],
+                     "part %d pp %.2f %.2f %.2f lab %d %d tp %d src %s h %.2f X %.2f %.2f %.2f\n", p.input.track_id, p.input.cameras, p.track[0], p.track[1],
                      p.px[0].x(), p.px[0].y(), p.px[1].x(), p.px[1].y(), p.distance.lower_m, p.distance.nominal_m,
                      p.distance.upper_m, p.ambiguous ? 1 : 0, static_cast<int>(p.distance.nearest_part),
                      p.distance.person_point.x(), p.distance.person_point.y(), p.distance.person_point.z(),
                      out[0].labels(static_cast<int>(p.px[0].y()), static_cast<int>(p.px[0].x())),
                      out[1].labels(static_cast<int>(p.px[1].y()), static_cast<int>(p.px[1].x())), true_person_of(p, out),
-                     safety::to_string(p.nominal_source), p.nominal_height_m);
+                     safety::to_string(p.nominal_source), p.nominal_height_m, p.point.x(), p.point.y(), p.point.z());
     }
     if (f == o.dump_frame) {
       for (std::size_t c = 0; c < 2; ++c) {
@@ -226,6 +230,13 @@ int run_distance(const DistanceOptions& o) {
           const Eigen::Vector3d& X = best->point;
           const bool on_body = (X.head<2>() - tp.position_m.head<2>()).norm() <= 0.35 && X.z() >= -0.05 && X.z() <= 2.0;
           cause = on_body ? kNearestPoint : kTriangulation;
+          if (cause == kNearestPoint) {
+            bool seen = false;
+            for (std::size_t c = 0; c < 2 && !seen; ++c)
+              seen = sim.rig().cameras[c].model.project(truth.T_robot_camera_true[c].inverse() * tp.nearest_point_m)
+                         .has_value();
+            if (!seen) cause = kNearestPointUnseen;
+          }
         }
       }
       const double lower = best != nullptr ? best->distance.lower_m : any_lower;
