@@ -19,6 +19,7 @@
 #include "drivers/can/receivers.hpp"
 #include "drivers/gpio/gpiod_lines.hpp"
 #include "config/calibration_io.hpp"
+#include "safety/detectability.hpp"
 #include "daemon/decision_log_writer.hpp"
 #include "daemon/demo_recorder.hpp"
 #include "daemon/incident_writer.hpp"
@@ -460,7 +461,37 @@ Expected<std::unique_ptr<Pipeline>, std::string> make_pipeline(const config::Dae
                       std::to_string(c.baseline_m) + " m (more than 1 cm apart: wrong calibration or rig)");
   }
 
-  auto chain = safety::PersonChain::create(rig, to_chain_config(cfg));
+  const safety::ChainConfig chain_cfg = to_chain_config(cfg);
+  // Installation check: the detection capability the separation distance assumes (ISO 13855's d) must be
+  // resolved by this rig and the perception's size limits out to the largest field's edge.
+  std::string detect_desc;
+  {
+    double field = 0.0;
+    for (const auto& f : cfg.zones.field_sets) field = std::max({field, f.warning_m, f.protective_m});
+    safety::DetectabilityParams dp;
+    dp.detection_capability_m = cfg.perception.detection_capability_mm * 1e-3;
+    dp.monitored_radius_m = safety::monitored_radius_m(chain_cfg.robot, field);
+    dp.min_blob_px = cfg.perception.min_blob_px;
+    auto dr = safety::check_detectability(rig, dp);
+    if (!dr) return unexpected(std::string("installation check: invalid parameters"));
+    char buf[512];
+    std::snprintf(buf, sizeof buf,
+                  "a %.0f mm object (perception.detection_capability_mm) %.2f m from the robot origin (the largest "
+                  "field %.2f m plus the robot's reach), %.2f m up, covers %.0f px (%.1f px across) in the better "
+                  "camera",
+                  cfg.perception.detection_capability_mm, dp.monitored_radius_m, field, dr->worst_point.z(),
+                  dr->worst_area_px, dr->worst_width_px);
+    if (!dr->ok) {
+      return unexpected(std::string("installation check: ") + buf + ", below perception.min_blob_px " +
+                        std::to_string(cfg.perception.min_blob_px) +
+                        " (or under 3 px across, which the opening erases): lower min_blob_px, use a higher "
+                        "resolution, or make the fields smaller");
+    }
+    detect_desc = std::string("detection capability: ") + buf + " at the worst place (min_blob_px " +
+                  std::to_string(cfg.perception.min_blob_px) + ")";
+  }
+
+  auto chain = safety::PersonChain::create(rig, chain_cfg);
   if (!chain) return unexpected(std::string("perception chain: ") + safety::to_string(chain.error()));
   parts.chain = std::make_unique<safety::PersonChain>(std::move(*chain));
   parts.calibration_checksum = rig_checksum(rig);
@@ -533,8 +564,8 @@ Expected<std::unique_ptr<Pipeline>, std::string> make_pipeline(const config::Dae
     parts.incidents = std::move(*inc);
   }
   if (parts.decisions) artefacts += "; decision log to " + cfg.daemon.decision_log_folder;
-  parts.description = desc + "; " + rig_desc + "; " + ref_desc + "; perception x2, stereo, distance, safety monitor; " +
-                      arm_desc + artefacts;
+  parts.description = desc + "; " + rig_desc + "; " + ref_desc + "; " + detect_desc +
+                      "; perception x2, stereo, distance, safety monitor; " + arm_desc + artefacts;
   return std::unique_ptr<Pipeline>(std::make_unique<SafetyPipeline>(std::move(parts), clock));
 }
 

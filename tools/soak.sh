@@ -178,12 +178,18 @@ fi
 # The demo configuration, unpaced, manual restart (the operator resets), the decision log on, decisions to stdout
 # (discarded: the stdout channel is the output the cycle drives).
 group=$(id -gn)
+# The detection capability this resolution gives at the demo's field edge: the 640x480 rig resolves a 200 mm
+# object there (safety/detectability.hpp, checked at start-up); a coarser image only proportionally larger ones.
+# (ISO 13855's intrusion distance is 850 mm for any d above 40 mm, so the fields do not change.)
+dcap_mm=$(( (200 * 640 + width - 1) / width ))
+(( dcap_mm < 200 )) && dcap_mm=200
+(( dcap_mm > 2000 )) && dcap_mm=2000
 sock="$work/ctl.sock"
 sed -e "s|^scenario = .*|scenario = \"$work/soak_scene.toml\"|" \
     -e "s|^width = 640|width = $width|" -e "s|^height = 480|height = $height|" \
     -e "s|^realtime = true|realtime = $([[ $paced -eq 1 ]] && echo true || echo false)${render_fifo:+\nsim_render_fifo_priority = $render_fifo}\nsim_time_scale = $speed|" \
     -e "s|^restart = .*|restart = \"manual\"|" \
-    -e "s|^\[perception\]|[perception]\nmax_blob_px = $((width * height / 2))|" \
+    -e "s|^\[perception\]|[perception]\nmax_blob_px = $((width * height / 2))\ndetection_capability_mm = $dcap_mm|" \
     -e "s|^socket_path = .*|socket_path = \"$sock\"|" -e "s|^reset_group = .*|reset_group = \"$group\"|" \
     -e "s|^recorder_folder = .*|recorder_folder = \"$work/events\"|" \
     -e "s|^output_folder = .*|decision_log_folder = \"$work/log\"\ndecision_log_file_mb = 256\ndecision_log_files = 1000|" \

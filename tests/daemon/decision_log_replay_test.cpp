@@ -58,7 +58,7 @@ TEST(DecisionLogReplay, ASimulatedRunThroughTheRealChainReplaysWithoutDifference
   set_line(text, "width = ", "width = 320");
   set_line(text, "height = ", "height = 240");
   set_line(text, "realtime = ", "realtime = false");
-  set_line(text, "[perception]", "[perception]\nmax_blob_px = 40000");
+  set_line(text, "[perception]", "[perception]\nmax_blob_px = 40000\ndetection_capability_mm = 400.0");  // 320x240
   set_line(text, "output_folder = ", "decision_log_folder = \"log\"");
   set_line(text, "recorder_folder = ", "recorder_folder = \"\"");
   set_line(text, "reference_file = ", "# no commissioning reference: the scene differs from the demo's");

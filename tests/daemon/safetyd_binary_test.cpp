@@ -164,7 +164,7 @@ class SafetydBinary : public ::testing::Test {
       << "[[cameras.camera]]\nname = \"a\"\nfolder = \"a\"\ncalibration = \"a.yaml\"\n"
       << "[[cameras.camera]]\nname = \"b\"\nfolder = \"b\"\ncalibration = \"b.yaml\"\n"
       << "[timing]\nframe_period_ms = 33.333\nprocessing_deadline_ms = 50.0\nsct_ms = " << sct_ms << "\n"
-      << "[perception]\nmin_blob_px = 10\nmax_blob_px = 3000\n"
+      << "[perception]\nmin_blob_px = 10\nmax_blob_px = 3000\ndetection_capability_mm = 1000.0\n"
       << "[robot]\n[[robot.speed_level]]\nlevel = 0\nmax_tcp_speed_mps = 0.25\nstop_time_ms = 200.0\n"
       << "stop_distance_m = 0.05\n"
       << "[zones]\n[[zones.field_set]]\nname = \"slow\"\nspeed_level = 0\nprotective_m = 1.7\nwarning_m = 2.5\n"
@@ -208,6 +208,22 @@ TEST_F(SafetydBinary, RefusesToStartWhenAnEnabledOutputCannotBeOpened) {
   std::string out, err;
   EXPECT_EQ(run({SAFETYD_BINARY, "--config", cfg.string()}, dir_, out, err), 1);
   EXPECT_NE(err.find("cannot start: outputs.can safetyd-nocan"), std::string::npos) << err;
+  EXPECT_EQ(out.find("decision "), std::string::npos) << out;
+}
+
+TEST_F(SafetydBinary, RefusesToStartWhenTheRigCannotResolveTheDetectionCapability) {
+  // The 64x48 replay rig (fx 16) with the 2.5 m warning field: a 1000 mm object at the field's edge images to
+  // about 16 px (safety/detectability.hpp); a 200 mm one to under 1 px, below min_blob_px 10: refused, naming it.
+  make_frames(3);
+  std::string text = config_text();
+  const std::string key = "detection_capability_mm = 1000.0\n";
+  text.replace(text.find(key), key.size(), "detection_capability_mm = 200.0\n");
+  const fs::path cfg = write_config(text);
+  std::string out, err;
+  EXPECT_EQ(run({SAFETYD_BINARY, "--config", cfg.string()}, dir_, out, err), 1) << err;
+  EXPECT_NE(err.find("cannot start: installation check: a 200 mm object (perception.detection_capability_mm)"),
+            std::string::npos) << err;
+  EXPECT_NE(err.find("below perception.min_blob_px 10"), std::string::npos) << err;
   EXPECT_EQ(out.find("decision "), std::string::npos) << out;
 }
 
@@ -435,7 +451,7 @@ std::string latch_test_config(const fs::path& dir, const std::string& scene_extr
     << "[[cameras.camera]]\nname = \"cam0\"\n[[cameras.camera]]\nname = \"cam1\"\n"
     << "[timing]\nframe_period_ms = 200.0\nprocessing_deadline_ms = 300.0\ndeadline_frames = 2\n"
     << "output_cycle_ms = 20.0\nsct_ms = 50.0\nsrvt_ms = 10.0\n"
-    << "[perception]\nmax_blob_px = 15000\n"
+    << "[perception]\nmax_blob_px = 15000\ndetection_capability_mm = 1000.0\n"
     << "[robot]\nhuman_speed_mps = 1.6\narm_reaction_ms = 20.0\n"
     << "[[robot.speed_level]]\nlevel = 0\nmax_tcp_speed_mps = 0.25\nstop_time_ms = 200.0\nstop_distance_m = 0.05\n"
     << "[[robot.speed_level]]\nlevel = 1\nmax_tcp_speed_mps = 1.0\nstop_time_ms = 400.0\nstop_distance_m = 0.25\n"
