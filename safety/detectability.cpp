@@ -53,10 +53,14 @@ bool sphere_image(const vision::CameraCalibration& cam, const Eigen::Vector3d& c
   for (int side = 0; side < 4 && n > 0; ++side) {
     const auto in = [&](const Eigen::Vector2d& p) {
       switch (side) {
-        case 0: return p.x() >= lo_x;
-        case 1: return p.x() <= hi_x;
-        case 2: return p.y() >= lo_y;
-        default: return p.y() <= hi_y;
+        case 0:
+          return p.x() >= lo_x;
+        case 1:
+          return p.x() <= hi_x;
+        case 2:
+          return p.y() >= lo_y;
+        default:
+          return p.y() <= hi_y;
       }
     };
     const auto cut = [&](const Eigen::Vector2d& p, const Eigen::Vector2d& q) {
@@ -106,8 +110,8 @@ bool sphere_image(const vision::CameraCalibration& cam, const Eigen::Vector3d& c
 
 double monitored_radius_m(const RobotGeometry& robot, double field_m) noexcept {
   const BaseFootprint& b = robot.base;
-  const double base = b.centre_xy.norm() + (b.shape == BaseShape::kBox ? 0.5 * std::hypot(b.length_m, b.width_m)
-                                                                       : b.radius_m);
+  const double base =
+      b.centre_xy.norm() + (b.shape == BaseShape::kBox ? 0.5 * std::hypot(b.length_m, b.width_m) : b.radius_m);
   double arm = robot.arm.T_robot_armbase.translation().head<2>().norm() + robot.arm.tool_length_m;
   for (const DhJoint& j : robot.arm.dh) arm += std::abs(j.a_prev_m) + std::abs(j.d_m);
   arm += *std::max_element(robot.arm.radius_m.begin(), robot.arm.radius_m.end());
@@ -115,7 +119,7 @@ double monitored_radius_m(const RobotGeometry& robot, double field_m) noexcept {
 }
 
 Expected<DetectabilityResult, DetectabilityErrc> check_detectability(const vision::StereoRig& rig,
-                                                                    const DetectabilityParams& p) {
+                                                                     const DetectabilityParams& p) {
   const auto pos = [](double x) { return std::isfinite(x) && x > 0.0; };
   if (!pos(p.detection_capability_m) || !pos(p.monitored_radius_m) || !std::isfinite(p.z_min_m) ||
       !std::isfinite(p.z_max_m) || p.z_min_m > p.z_max_m || p.min_blob_px < 1 || !std::isfinite(p.min_width_px) ||
@@ -132,8 +136,7 @@ Expected<DetectabilityResult, DetectabilityErrc> check_detectability(const visio
     double best_area = 0.0, best_width = 0.0;
     Eigen::Vector3d best_c(0, 0, 0);
     for (int j = 0; j < p.height_steps; ++j) {
-      const double z = p.height_steps == 1 ? p.z_min_m
-                                           : p.z_min_m + (p.z_max_m - p.z_min_m) * j / (p.height_steps - 1);
+      const double z = p.height_steps == 1 ? p.z_min_m : p.z_min_m + (p.z_max_m - p.z_min_m) * j / (p.height_steps - 1);
       const Eigen::Vector3d c(p.monitored_radius_m * std::cos(az), p.monitored_radius_m * std::sin(az), z);
       if (j == 0) best_c = c;
       for (const auto& cam : rig.cameras) {

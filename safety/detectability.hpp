@@ -40,7 +40,7 @@ struct DetectabilityResult {
   // Over the azimuths, the smallest of "the best image over the heights and cameras" (pixel area; 0 where none is
   // in view or wide enough): where a person standing on the circle is least well seen.
   double worst_area_px = 0.0;
-  double worst_width_px = 0.0;   // that image's smallest width
+  double worst_width_px = 0.0;           // that image's smallest width
   Eigen::Vector3d worst_point{0, 0, 0};  // the sphere's centre of that image, robot frame
   bool ok = false;
 };
@@ -63,6 +63,6 @@ struct SphereImage {
 [[nodiscard]] double monitored_radius_m(const RobotGeometry& robot, double field_m) noexcept;
 
 [[nodiscard]] Expected<DetectabilityResult, DetectabilityErrc> check_detectability(const vision::StereoRig& rig,
-                                                                                  const DetectabilityParams& p);
+                                                                                   const DetectabilityParams& p);
 
 }  // namespace safetyd::safety

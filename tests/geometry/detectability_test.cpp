@@ -121,11 +121,22 @@ TEST(Detectability, RefusesBadParameters) {
   for (int k = 0; k < 5; ++k) {
     DetectabilityParams q = p;
     switch (k) {
-      case 0: q.monitored_radius_m = 0.0; break;
-      case 1: q.detection_capability_m = std::nan(""); break;
-      case 2: q.z_min_m = 2.0; q.z_max_m = 1.0; break;
-      case 3: q.min_blob_px = 0; break;
-      case 4: q.azimuth_steps = 0; break;
+      case 0:
+        q.monitored_radius_m = 0.0;
+        break;
+      case 1:
+        q.detection_capability_m = std::nan("");
+        break;
+      case 2:
+        q.z_min_m = 2.0;
+        q.z_max_m = 1.0;
+        break;
+      case 3:
+        q.min_blob_px = 0;
+        break;
+      case 4:
+        q.azimuth_steps = 0;
+        break;
     }
     EXPECT_EQ(check_detectability(rig, q).error(), DetectabilityErrc::kBadParams) << k;
   }
