@@ -62,7 +62,7 @@ bool Tracker::travelled(const Track& tr) const noexcept {
   const double reach = p_.artefact_max_travel * static_cast<double>(tr.extent_px);
   const double size = static_cast<double>(std::max(tr.box.width, tr.box.height));
   return static_cast<double>(tr.travel_px) >= reach ||
-         (static_cast<double>(tr.range_px) >= reach && static_cast<double>(tr.range_px) >= 2.0 * size);
+         (static_cast<double>(tr.range_px()) >= reach && static_cast<double>(tr.range_px()) >= 2.0 * size);
 }
 
 namespace {
@@ -235,8 +235,6 @@ Expected<TrackerStep, TrackerError> Tracker::update(const BlobExtractor::Blobs& 
     tr.travel_px = std::max(tr.travel_px, std::sqrt(d.dot(d)));
     tr.range_lo = cv::Point2f(std::min(tr.range_lo.x, tr.centroid.x), std::min(tr.range_lo.y, tr.centroid.y));
     tr.range_hi = cv::Point2f(std::max(tr.range_hi.x, tr.centroid.x), std::max(tr.range_hi.y, tr.centroid.y));
-    const cv::Point2f rd = tr.range_hi - tr.range_lo;
-    tr.range_px = std::sqrt(rd.dot(rd));
     // A blinking screen flickers (or is relit) in place; a person who paced over the same pixels has travelled.
     tr.extent_px = std::max(tr.extent_px, static_cast<float>(std::max(b.box.width, b.box.height)));
     tr.artefact = (static_cast<double>(b.dynamic_share) >= p_.artefact_dynamic_share || b.relit) && !travelled(tr);

@@ -12,6 +12,7 @@
 // Capacity is fixed (kMaxTracks); blobs that find no free slot are counted as overflow, never silently lost.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 
 #include <opencv2/core.hpp>
@@ -90,12 +91,15 @@ struct Track {
   MonoTime last_supported{};
   std::uint32_t hits = 0;
   float travel_px = 0.f;  // largest distance from where it was born
-  // Diagonal of the bounding box of every centroid it had (range_lo..range_hi): how far it has ranged, also when
-  // it walked away and back or was born on a large merged blob (session 13: a person reported for 27 s in the
-  // soak scene became an "artefact" while walking toward the robot: 84.7 px from their origin, the extent 178 px
-  // from their first, merged blob, over a 130 x 85 px range).
-  float range_px = 0.f;
+  // Bounding box of every centroid it had; its diagonal (range_px()) is how far it has ranged, also when it walked
+  // away and back or was born on a large merged blob (session 13: a person reported for 27 s in the soak scene
+  // became an "artefact" while walking toward the robot: 84.7 px from their origin, the extent 178 px from their
+  // first, merged blob, over a 130 x 85 px range).
   cv::Point2f range_lo, range_hi;
+  [[nodiscard]] float range_px() const noexcept {
+    const cv::Point2f d = range_hi - range_lo;
+    return std::sqrt(d.dot(d));
+  }
   float extent_px = 0.f;  // largest max(width, height) of its detected blobs
   cv::Point2f origin;
   bool has_pattern = false;

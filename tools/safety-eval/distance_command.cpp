@@ -71,7 +71,7 @@ struct DistanceOptions {
   SecondModeOption second_mode;  // experiment: BackgroundParams::second_mode_*; -1 = the product default
 };
 
-constexpr std::size_t kSources = 6;  // safety::NominalSource values
+constexpr std::size_t kSources = 5;  // safety::NominalSource values (kStereo .. kNearEnd)
 
 using Clock = std::chrono::steady_clock;
 
