@@ -10,11 +10,16 @@ namespace safetyd::vision {
 
 const char* to_string(BackgroundError e) noexcept {
   switch (e) {
-    case BackgroundError::kBadParams: return "background model: parameter out of range";
-    case BackgroundError::kBadImageType: return "background model: frame is not 8-bit BGR (CV_8UC3)";
-    case BackgroundError::kBadImageSize: return "background model: frame size differs from the model's";
-    case BackgroundError::kBadMask: return "background model: mask is not CV_8UC1 of the model's size";
-    case BackgroundError::kTimeNotIncreasing: return "background model: frame timestamps do not increase";
+    case BackgroundError::kBadParams:
+      return "background model: parameter out of range";
+    case BackgroundError::kBadImageType:
+      return "background model: frame is not 8-bit BGR (CV_8UC3)";
+    case BackgroundError::kBadImageSize:
+      return "background model: frame size differs from the model's";
+    case BackgroundError::kBadMask:
+      return "background model: mask is not CV_8UC1 of the model's size";
+    case BackgroundError::kTimeNotIncreasing:
+      return "background model: frame timestamps do not increase";
   }
   return "background model: unknown error";
 }
@@ -27,20 +32,18 @@ bool BackgroundParams::valid() const noexcept {
          finite_pos(variance_clip) && std::isfinite(build_duration_s) && build_duration_s >= 0.0 &&
          finite_pos(build_time_constant_s) && finite_pos(time_constant_s) && global_change_fraction > 0.0 &&
          global_change_fraction <= 1.0 && min_background_share >= 0.0 && min_background_share <= 1.0 &&
-         rebuild_reference_max_mismatch >= 0.0 && rebuild_reference_max_mismatch <= 1.0 &&
-         return_check_frames >= 0 && return_check_frames <= 3600 && keep_margin_px >= -1 && keep_margin_px <= 32 &&
-         update_row_stride >= 1 && update_row_stride <= 64 && std::isfinite(nominal_frame_interval_s) &&
-         nominal_frame_interval_s >= 0.0 && nominal_frame_interval_s <= 10.0 &&
-         frame_diff_lag >= 1 && frame_diff_lag <= 30 && flicker_step >= 1 && flicker_step <= 255 &&
-         flicker_cap >= flicker_dynamic && flicker_cap <= 255 && flicker_dynamic >= 1 && mature_updates >= 0 &&
-         mature_updates <= 255 && second_mode_step >= 0 && second_mode_step <= 255 &&
-         (second_mode_step == 0 || (second_mode_background >= 1 && second_mode_cap >= second_mode_background &&
-                                    second_mode_cap >= second_mode_step && second_mode_cap <= 255 &&
-                                   second_mode_recent >= 1 && second_mode_recent <= 255 &&
-                                   std::isfinite(second_mode_separation) && second_mode_separation >= 0.0 &&
-                                   second_mode_separation <= 4.0 &&
-                                    std::isfinite(second_mode_sigma_init) && second_mode_sigma_init >= sigma_floor &&
-                                    second_mode_sigma_init <= sigma_max));
+         rebuild_reference_max_mismatch >= 0.0 && rebuild_reference_max_mismatch <= 1.0 && return_check_frames >= 0 &&
+         return_check_frames <= 3600 && keep_margin_px >= -1 && keep_margin_px <= 32 && update_row_stride >= 1 &&
+         update_row_stride <= 64 && std::isfinite(nominal_frame_interval_s) && nominal_frame_interval_s >= 0.0 &&
+         nominal_frame_interval_s <= 10.0 && frame_diff_lag >= 1 && frame_diff_lag <= 30 && flicker_step >= 1 &&
+         flicker_step <= 255 && flicker_cap >= flicker_dynamic && flicker_cap <= 255 && flicker_dynamic >= 1 &&
+         mature_updates >= 0 && mature_updates <= 255 && second_mode_step >= 0 && second_mode_step <= 255 &&
+         (second_mode_step == 0 ||
+          (second_mode_background >= 1 && second_mode_cap >= second_mode_background &&
+           second_mode_cap >= second_mode_step && second_mode_cap <= 255 && second_mode_recent >= 1 &&
+           second_mode_recent <= 255 && std::isfinite(second_mode_separation) && second_mode_separation >= 0.0 &&
+           second_mode_separation <= 4.0 && std::isfinite(second_mode_sigma_init) &&
+           second_mode_sigma_init >= sigma_floor && second_mode_sigma_init <= sigma_max));
 }
 
 namespace {
@@ -51,9 +54,9 @@ constexpr std::uint8_t kHardProtect = 255;  // no_update value that flicker neve
 constexpr int kFlickerDecayUpdates = 4;     // flicker counters lose 1 every 4th update of their row
 
 // Per-pixel model state.
-constexpr std::uint8_t kUnseen = 0;  // background never seen (hidden by the robot at initialisation)
-constexpr std::uint8_t kNormal = 1;  // follows the model's phase (frame difference while building)
-constexpr std::uint8_t kReady = 2;   // valid statistics now (carried over a rebuild, or a reference)
+constexpr std::uint8_t kUnseen = 0;     // background never seen (hidden by the robot at initialisation)
+constexpr std::uint8_t kNormal = 1;     // follows the model's phase (frame difference while building)
+constexpr std::uint8_t kReady = 2;      // valid statistics now (carried over a rebuild, or a reference)
 constexpr std::uint8_t kPending = 255;  // scratch value while (re)initialising
 
 // Per-row constants of the fused pass.
@@ -65,7 +68,7 @@ struct PassConstants {
   float var_init = 0.f;    // sigma_init^2 for pixels seen for the first time
   float clip2 = 0.f;       // (variance_clip k)^2: the variance update clips d^2 at clip2 * var
   float var_lo = 0.f, var_hi = 0.f;
-  float k = 0.f, kd = 0.f;  // thresholds k sigma and frame_diff_scale k sigma
+  float k = 0.f, kd = 0.f;     // thresholds k sigma and frame_diff_scale k sigma
   bool decay_flicker = false;  // this row's flicker counters decay this frame
   std::uint8_t flicker_cap = 0, flicker_dynamic = 0;
   std::uint8_t mature = 0;  // learning updates after which a kNormal pixel becomes kReady (0: never)
@@ -86,27 +89,27 @@ struct ModeRow {
 };
 
 struct RowResult {
-  std::uint32_t changed = 0;     // changed pixels among those the caller considers background
-  std::uint32_t background = 0;  // valid pixels the caller considers background (no_update == 0)
-  std::uint32_t changed_all = 0; // changed valid pixels
+  std::uint32_t changed = 0;      // changed pixels among those the caller considers background
+  std::uint32_t background = 0;   // valid pixels the caller considers background (no_update == 0)
+  std::uint32_t changed_all = 0;  // changed valid pixels
   std::uint32_t foreground = 0;
   int col_min = -1, col_max = -1;
 };
 
-inline std::uint8_t sat_u8(float v) noexcept {
-  return static_cast<std::uint8_t>(std::clamp(v, 0.f, 255.f));
-}
+inline std::uint8_t sat_u8(float v) noexcept { return static_cast<std::uint8_t>(std::clamp(v, 0.f, 255.f)); }
 
 inline void derive(float mu, float var, std::uint8_t& m8, std::uint8_t& t8, std::uint8_t& d8,
                    const PassConstants& c) noexcept {
   const float s = std::sqrt(var);
-  m8 = sat_u8(std::nearbyint(mu));
+  // cvRound: round half to even as std::nearbyint and the vector path's v_round, without a libm call per value.
+  m8 = static_cast<std::uint8_t>(std::clamp(cvRound(mu), 0, 255));
   t8 = sat_u8(std::floor(s * c.k));
   d8 = sat_u8(std::floor(s * c.kd));
 }
 
 // Running mean and clipped variance of one channel value.
-inline void update_stats(float x, float& mu, float& var, float rate, bool first_sight, const PassConstants& c) noexcept {
+inline void update_stats(float x, float& mu, float& var, float rate, bool first_sight,
+                         const PassConstants& c) noexcept {
   const float d = x - mu;
   const float mu_n = mu + rate * d;
   const float d2 = std::min(d * d, c.clip2 * var);
@@ -202,8 +205,8 @@ inline void learn_outside(const std::uint8_t* x, float* mu, float* var, std::uin
 // Scalar pass over pixels [x0, x1) of one row.
 void row_scalar(int x0, int x1, const std::uint8_t* img, std::uint8_t* prev, std::uint8_t* m8, std::uint8_t* t8,
                 std::uint8_t* d8, const std::uint8_t* valid, const std::uint8_t* noupd, std::uint8_t* out,
-                std::uint8_t* flicker, const std::uint8_t* fl_floor, std::uint8_t* state, std::uint8_t* age, float* mu, float* var,
-                const ModeRow& md, const PassConstants& c, RowResult& r) noexcept {
+                std::uint8_t* flicker, const std::uint8_t* fl_floor, std::uint8_t* state, std::uint8_t* age, float* mu,
+                float* var, const ModeRow& md, const PassConstants& c, RowResult& r) noexcept {
   for (int x = x0; x < x1; ++x) {
     const auto xi = static_cast<std::size_t>(x);
     if (valid[xi] == 0) {
@@ -258,8 +261,8 @@ void row_scalar(int x0, int x1, const std::uint8_t* img, std::uint8_t* prev, std
       const float rate = st == kReady ? c.rate_ready : c.rate;
       if (c.mode_step > 0 && outside1 && !first_sight) {
         const std::size_t j = 3 * xi;
-        learn_outside(img + j, mu + j, var + j, m8 + j, t8 + j, d8 + j, md.mu2 + j, md.var2 + j, md.ev1[xi],
-                      md.ev2[xi], md.seen1[xi], rate, c);
+        learn_outside(img + j, mu + j, var + j, m8 + j, t8 + j, d8 + j, md.mu2 + j, md.var2 + j, md.ev1[xi], md.ev2[xi],
+                      md.seen1[xi], rate, c);
       } else {
         for (std::size_t ch = 0; ch < 3; ++ch) {
           const std::size_t j = 3 * xi + ch;
@@ -351,15 +354,14 @@ inline cv::v_uint8x16 outside_16(const cv::v_uint8x16& x8, const float* mu, cons
 // The fused pass over one row: classification, frame difference, counting, update, copy to prev.
 void process_row(int width, const std::uint8_t* img, std::uint8_t* prev, std::uint8_t* m8, std::uint8_t* t8,
                  std::uint8_t* d8, const std::uint8_t* valid, const std::uint8_t* noupd, std::uint8_t* out,
-                 std::uint8_t* flicker, const std::uint8_t* fl_floor, std::uint8_t* state, std::uint8_t* age, float* mu, float* var,
-                 const ModeRow& md, const PassConstants& c, RowResult& r) noexcept {
+                 std::uint8_t* flicker, const std::uint8_t* fl_floor, std::uint8_t* state, std::uint8_t* age, float* mu,
+                 float* var, const ModeRow& md, const PassConstants& c, RowResult& r) noexcept {
   int x = 0;
 #if CV_SIMD128
   using namespace cv;
   const v_uint8x16 one = v_setall_u8(1), two = v_setall_u8(2), zero = v_setzero_u8();
-  const v_uint8x16 cap = v_setall_u8(c.flicker_cap),
-                   dyn = v_setall_u8(c.flicker_dynamic), hard = v_setall_u8(kHardProtect),
-                   decay = c.decay_flicker ? one : zero;
+  const v_uint8x16 cap = v_setall_u8(c.flicker_cap), dyn = v_setall_u8(c.flicker_dynamic),
+                   hard = v_setall_u8(kHardProtect), decay = c.decay_flicker ? one : zero;
   const v_uint8x16 s_ready = v_setall_u8(kReady), s_normal = v_setall_u8(kNormal),
                    detecting = c.detecting ? v_setall_u8(0xFF) : zero;
   const v_uint8x16 mature = v_setall_u8(c.mature);
@@ -638,11 +640,13 @@ bool ring_gain(const cv::Mat& bgr, const std::vector<float>& mu, const cv::Mat1b
     const std::uint8_t* hd = hidden.empty() ? nullptr : hidden.ptr<std::uint8_t>(y);
     for (int x = ring_box.x; x < ring_box.x + ring_box.width; ++x) {
       if (box.contains(cv::Point(x, y)) || v[x] == 0 || (hd != nullptr && hd[x] != 0)) continue;
-      const std::size_t i = (static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x)) * 3;
+      const std::size_t i =
+          (static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x)) * 3;
       for (std::size_t ch = 0; ch < 3; ++ch) {
         const float m = mu[i + ch];
         if (m < 10.f) continue;
-        const int bin = std::min(kBins - 1, static_cast<int>(static_cast<float>(img[3 * x + static_cast<int>(ch)]) / m * 64.f));
+        const int bin =
+            std::min(kBins - 1, static_cast<int>(static_cast<float>(img[3 * x + static_cast<int>(ch)]) / m * 64.f));
         if (hist[ch][static_cast<std::size_t>(bin)] < 65535) ++hist[ch][static_cast<std::size_t>(bin)];
         ++n[ch];
       }
@@ -694,13 +698,14 @@ void BackgroundModel::initialise(const cv::Mat& bgr, MonoTime t, const cv::Mat1b
     for (int y = box.y; y < box.y + box.height; ++y) {
       std::uint8_t* st = state_.ptr<std::uint8_t>(y);
       for (int x = box.x; x < box.x + box.width; ++x) {
-        if (st[x] != kPending) continue;  // overlapping boxes: carried once
+        if (st[x] != kPending) continue;                                 // overlapping boxes: carried once
         if (by_pixels && !near_nonzero(keep_pixels, x, y, r)) continue;  // rebuilt from the frame below
         if (!have_gain) {
           st[x] = kUnseen;
           continue;
         }
-        const std::size_t i = (static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x)) * 3;
+        const std::size_t i =
+            (static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x)) * 3;
         for (std::size_t ch = 0; ch < 3; ++ch) {
           mu_[i + ch] = std::min(255.f, mu_[i + ch] * g[ch]);
           var_[i + ch] = std::clamp(var_[i + ch] * g[ch] * g[ch], vlo, vhi);
@@ -751,10 +756,14 @@ Expected<void, BackgroundError> BackgroundModel::set_reference(const cv::Mat& me
   if (!known.empty() && (known.size() != valid_.size() || known.type() != CV_8UC1))
     return unexpected(BackgroundError::kBadMask);
   mean_bgr.convertTo(ref_mean_, CV_32FC3);
-  if (sigma_bgr.empty()) ref_sigma_ = cv::Mat(valid_.size(), CV_32FC3, cv::Scalar::all(p_.sigma_init));
-  else sigma_bgr.copyTo(ref_sigma_);
-  if (known.empty()) ref_known_ = cv::Mat1b(valid_.size(), static_cast<std::uint8_t>(255));
-  else known.copyTo(ref_known_);
+  if (sigma_bgr.empty())
+    ref_sigma_ = cv::Mat(valid_.size(), CV_32FC3, cv::Scalar::all(p_.sigma_init));
+  else
+    sigma_bgr.copyTo(ref_sigma_);
+  if (known.empty())
+    ref_known_ = cv::Mat1b(valid_.size(), static_cast<std::uint8_t>(255));
+  else
+    known.copyTo(ref_known_);
   have_reference_ = true;
   initialised_ = false;  // the next frame starts from the reference
   have_kept_ = false;
@@ -904,8 +913,8 @@ void BackgroundModel::relearn(const cv::Mat& bgr, const cv::Mat1b& mask, const c
     const std::uint8_t* m = mask.ptr<std::uint8_t>(y);
     for (int x = r.x; x < r.x + r.width; ++x) {
       if (m[x] == 0) continue;
-      const std::size_t i = (static_cast<std::size_t>(y) * static_cast<std::size_t>(valid_.cols) +
-                             static_cast<std::size_t>(x)) * 3;
+      const std::size_t i =
+          (static_cast<std::size_t>(y) * static_cast<std::size_t>(valid_.cols) + static_cast<std::size_t>(x)) * 3;
       for (std::size_t ch = 0; ch < 3; ++ch) {
         mu_[i + ch] = static_cast<float>(src[3 * static_cast<std::size_t>(x) + ch]);
         var_[i + ch] = v0;
@@ -926,26 +935,42 @@ void BackgroundModel::add_toggles(const cv::Mat1b& previous, const cv::Mat1b& cu
     const std::uint8_t* a = previous.ptr<std::uint8_t>(y);
     const std::uint8_t* b = current.ptr<std::uint8_t>(y);
     std::uint8_t* f = flicker_.ptr<std::uint8_t>(y);
-    for (int x = r.x; x < r.x + r.width; ++x)
+    int x = r.x;
+#if CV_SIMD128
+    // u8 addition saturates at 255 >= cap, so min(cap, f + step) is exact.
+    const cv::v_uint8x16 zero = cv::v_setzero_u8(), vstep = cv::v_setall_u8(static_cast<std::uint8_t>(step)),
+                         vcap = cv::v_setall_u8(static_cast<std::uint8_t>(cap));
+    for (; x + 16 <= r.x + r.width; x += 16) {
+      const cv::v_uint8x16 toggled = (cv::v_load(a + x) == zero) ^ (cv::v_load(b + x) == zero);
+      if (!cv::v_check_any(toggled)) continue;
+      const cv::v_uint8x16 fv = cv::v_load(f + x);
+      cv::v_store(f + x, cv::v_select(toggled, cv::v_min(fv + vstep, vcap), fv));
+    }
+#endif
+    for (; x < r.x + r.width; ++x)
       if ((a[x] != 0) != (b[x] != 0)) f[x] = static_cast<std::uint8_t>(std::min(cap, f[x] + step));
   }
 }
 
 float BackgroundModel::mean_at(int row, int col, int channel) const noexcept {
   return mu_[(static_cast<std::size_t>(row) * static_cast<std::size_t>(valid_.cols) + static_cast<std::size_t>(col)) *
-                 3 + static_cast<std::size_t>(channel)];
+                 3 +
+             static_cast<std::size_t>(channel)];
 }
 float BackgroundModel::mode2_mean_at(int row, int col, int channel) const noexcept {
   return mu2_[(static_cast<std::size_t>(row) * static_cast<std::size_t>(valid_.cols) + static_cast<std::size_t>(col)) *
-                  3 + static_cast<std::size_t>(channel)];
+                  3 +
+              static_cast<std::size_t>(channel)];
 }
 float BackgroundModel::mode2_variance_at(int row, int col, int channel) const noexcept {
   return var2_[(static_cast<std::size_t>(row) * static_cast<std::size_t>(valid_.cols) + static_cast<std::size_t>(col)) *
-                   3 + static_cast<std::size_t>(channel)];
+                   3 +
+               static_cast<std::size_t>(channel)];
 }
 float BackgroundModel::variance_at(int row, int col, int channel) const noexcept {
   return var_[(static_cast<std::size_t>(row) * static_cast<std::size_t>(valid_.cols) + static_cast<std::size_t>(col)) *
-                  3 + static_cast<std::size_t>(channel)];
+                  3 +
+              static_cast<std::size_t>(channel)];
 }
 
 Expected<BackgroundStep, BackgroundError> BackgroundModel::process(const cv::Mat& bgr, MonoTime t,
@@ -1042,8 +1067,8 @@ Expected<BackgroundStep, BackgroundError> BackgroundModel::process(const cv::Mat
     process_row(w, bgr.ptr<std::uint8_t>(y), prev.ptr<std::uint8_t>(y), mean8_.ptr<std::uint8_t>(y),
                 thr8_.ptr<std::uint8_t>(y), thrd8_.ptr<std::uint8_t>(y), valid_.ptr<std::uint8_t>(y),
                 no_update.empty() ? nullptr : no_update.ptr<std::uint8_t>(y), raw_foreground.ptr<std::uint8_t>(y),
-                flicker_.ptr<std::uint8_t>(y), flicker_floor_.ptr<std::uint8_t>(y), state_.ptr<std::uint8_t>(y), age_.ptr<std::uint8_t>(y),
-                mu_.data() + base, var_.data() + base,
+                flicker_.ptr<std::uint8_t>(y), flicker_floor_.ptr<std::uint8_t>(y), state_.ptr<std::uint8_t>(y),
+                age_.ptr<std::uint8_t>(y), mu_.data() + base, var_.data() + base,
                 ModeRow{mu2_.data() + base, var2_.data() + base, ev1_.ptr<std::uint8_t>(y), ev2_.ptr<std::uint8_t>(y),
                         seen1_.ptr<std::uint8_t>(y)},
                 rc, rr);
@@ -1065,11 +1090,11 @@ Expected<BackgroundStep, BackgroundError> BackgroundModel::process(const cv::Mat
   // Frame level: the share of changed pixels is taken over the pixels believed background (outside the caller's
   // foreground and tracks), so a person filling much of the view is not mistaken for a change of light. When
   // almost nothing is believed background, all valid pixels are used.
-  const bool enough_background = static_cast<double>(step.background_pixels) >=
-                                 p_.min_background_share * static_cast<double>(valid_count_);
+  const bool enough_background =
+      static_cast<double>(step.background_pixels) >= p_.min_background_share * static_cast<double>(valid_count_);
   const double changed = static_cast<double>(enough_background ? step.changed_pixels : changed_all);
-  const double base = enough_background ? static_cast<double>(step.background_pixels)
-                                        : static_cast<double>(valid_count_);
+  const double base =
+      enough_background ? static_cast<double>(step.background_pixels) : static_cast<double>(valid_count_);
   if (changed > p_.global_change_fraction * base) {
     // Global illumination change: everything learnt so far describes another light. Rebuild from this frame,
     // carrying the regions the caller still tracks. A reference that does not match the scene at start-up is

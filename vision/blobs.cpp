@@ -8,11 +8,16 @@ namespace safetyd::vision {
 
 const char* to_string(BlobError e) noexcept {
   switch (e) {
-    case BlobError::kBadParams: return "blobs: parameter out of range";
-    case BlobError::kBadInput: return "blobs: mask, frame or robot mask of the wrong type or size";
-    case BlobError::kTooManyRuns: return "blobs: too many foreground runs (mask is noise)";
-    case BlobError::kTooManyComponents: return "blobs: too many connected components";
-    case BlobError::kTooManyBlobs: return "blobs: too many blobs after merging";
+    case BlobError::kBadParams:
+      return "blobs: parameter out of range";
+    case BlobError::kBadInput:
+      return "blobs: mask, frame or robot mask of the wrong type or size";
+    case BlobError::kTooManyRuns:
+      return "blobs: too many foreground runs (mask is noise)";
+    case BlobError::kTooManyComponents:
+      return "blobs: too many connected components";
+    case BlobError::kTooManyBlobs:
+      return "blobs: too many blobs after merging";
   }
   return "blobs: unknown error";
 }
@@ -132,8 +137,10 @@ Expected<void, BlobError> BlobExtractor::extract(const cv::Mat1b& mask, const cv
       while (p < prev_end && runs_[p].x1 < x) ++p;
       for (std::size_t q = p; q < prev_end && runs_[q].x0 <= x1; ++q) {
         const std::uint32_t ra = find(static_cast<std::uint32_t>(q)), rb = find(id);
-        if (ra < rb) parent_[rb] = ra;
-        else if (rb < ra) parent_[ra] = rb;
+        if (ra < rb)
+          parent_[rb] = ra;
+        else if (rb < ra)
+          parent_[ra] = rb;
       }
       x = x1;
     }
@@ -227,8 +234,10 @@ Expected<void, BlobError> BlobExtractor::extract(const cv::Mat1b& mask, const cv
       }
       if (merge || ra) {  // robot fragments always merge when close: one arm
         const std::size_t x = root(i), y = root(j);
-        if (x < y) merge_parent_[y] = static_cast<std::uint16_t>(x);
-        else if (y < x) merge_parent_[x] = static_cast<std::uint16_t>(y);
+        if (x < y)
+          merge_parent_[y] = static_cast<std::uint16_t>(x);
+        else if (y < x)
+          merge_parent_[x] = static_cast<std::uint16_t>(y);
       }
     }
   }
@@ -278,10 +287,14 @@ Expected<void, BlobError> BlobExtractor::extract(const cv::Mat1b& mask, const cv
       for (std::size_t ch = 0; ch < 3; ++ch) b.mean_bgr[ch] = static_cast<float>(mean(c, ch));
       b.extremes = c.ext;
     } else {
-      b.extremes = {cv::Point(full.x, full.y), cv::Point(full.x + full.width - 1, full.y),
+      b.extremes = {cv::Point(full.x, full.y),
+                    cv::Point(full.x + full.width - 1, full.y),
                     cv::Point(full.x, full.y + full.height - 1),
-                    cv::Point(full.x + full.width - 1, full.y + full.height - 1), cv::Point(full.x, full.y),
-                    cv::Point(full.x, full.y), cv::Point(full.x, full.y), cv::Point(full.x, full.y)};
+                    cv::Point(full.x + full.width - 1, full.y + full.height - 1),
+                    cv::Point(full.x, full.y),
+                    cv::Point(full.x, full.y),
+                    cv::Point(full.x, full.y),
+                    cv::Point(full.x, full.y)};
       b.centroid = cv::Point2f(static_cast<float>(full.x) + 0.5f * static_cast<float>(full.width),
                                static_cast<float>(full.y) + 0.5f * static_cast<float>(full.height));
     }
@@ -343,13 +356,15 @@ void BlobExtractor::fill_holes(cv::Mat1b& out, const cv::Rect& box, std::int32_t
   std::uint8_t* o = out.data;
   std::uint8_t* mk = mark_.data();
   std::int32_t* q = queue_.data();
-  const auto at = [w](int x, int y) { return static_cast<std::size_t>(y) * static_cast<std::size_t>(w) +
-                                             static_cast<std::size_t>(x); };
+  const auto at = [w](int x, int y) {
+    return static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x);
+  };
+  // The queue holds (y << 16) | x (create() bounds both by 32767): no division per pixel to recover them.
+  const auto pack = [](int x, int y) { return static_cast<std::int32_t>((y << 16) | x); };
   // Flood from the queued seeds [0, n); returns the number of pixels marked `label` (all stay in q[0..n)).
   const auto flood = [&](std::size_t n, std::uint8_t label) {
     for (std::size_t head = 0; head < n; ++head) {
-      const int i = q[head];
-      const int x = i % w, y = i / w;
+      const int x = q[head] & 0xFFFF, y = q[head] >> 16;
       const int nx[4] = {x - 1, x + 1, x, x};
       const int ny[4] = {y, y, y - 1, y + 1};
       for (int k = 0; k < 4; ++k) {
@@ -357,7 +372,7 @@ void BlobExtractor::fill_holes(cv::Mat1b& out, const cv::Rect& box, std::int32_t
         const std::size_t j = at(nx[k], ny[k]);
         if (o[j] != 0 || mk[j] != 0) continue;
         mk[j] = label;
-        q[n++] = static_cast<std::int32_t>(j);
+        q[n++] = pack(nx[k], ny[k]);
       }
     }
     return n;
@@ -367,7 +382,7 @@ void BlobExtractor::fill_holes(cv::Mat1b& out, const cv::Rect& box, std::int32_t
     const std::size_t j = at(x, y);
     if (o[j] != 0 || mk[j] != 0) return;
     mk[j] = 1;
-    q[n++] = static_cast<std::int32_t>(j);
+    q[n++] = pack(x, y);
   };
   for (int x = x0; x < x1; ++x) {
     seed(x, y0);
@@ -385,14 +400,13 @@ void BlobExtractor::fill_holes(cv::Mat1b& out, const cv::Rect& box, std::int32_t
       const std::size_t j = at(x, y);
       if (o[j] != 0 || mk[j] != 0) continue;
       mk[j] = 2;
-      q[0] = static_cast<std::int32_t>(j);
+      q[0] = pack(x, y);
       const std::size_t hole = flood(1, 2);
       if (hole > max_hole) continue;
       for (std::size_t k = 0; k < hole; ++k) {
-        const auto p = static_cast<std::size_t>(q[k]);
-        if (have_robot && robot.ptr<std::uint8_t>(static_cast<int>(p) / w)[static_cast<int>(p) % w] != 0)
-          continue;  // robot pixels are never a person's
-        o[p] = 255;
+        const int hx = q[k] & 0xFFFF, hy = q[k] >> 16;
+        if (have_robot && robot.ptr<std::uint8_t>(hy)[hx] != 0) continue;  // robot pixels are never a person's
+        o[at(hx, hy)] = 255;
         ++filled_;
       }
     }

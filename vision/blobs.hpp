@@ -150,7 +150,7 @@ class BlobExtractor {
   std::array<cv::Rect, kMaxBlobs> full_boxes_{};
   cv::Rect rendered_;
   std::vector<std::uint8_t> mark_;    // hole filling: 1 outside, 2 hole (zero elsewhere between calls)
-  std::vector<std::int32_t> queue_;   // hole filling: flood-fill queue (pixel indices)
+  std::vector<std::int32_t> queue_;   // hole filling: flood-fill queue ((y << 16) | x per pixel)
   std::size_t filled_ = 0;
 };
 

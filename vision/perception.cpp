@@ -12,14 +12,22 @@ namespace safetyd::vision {
 
 const char* to_string(PerceptionError e) noexcept {
   switch (e) {
-    case PerceptionError::kBadParams: return "perception: parameter out of range";
-    case PerceptionError::kBadCamera: return "perception: invalid camera model";
-    case PerceptionError::kBadFrame: return "perception: frame is not 8-bit BGR of the camera's size";
-    case PerceptionError::kBadRobotMask: return "perception: robot mask is not CV_8UC1 of the camera's size";
-    case PerceptionError::kTimeNotIncreasing: return "perception: frame timestamps do not increase";
-    case PerceptionError::kTooManyRuns: return "perception: foreground is noise (too many runs)";
-    case PerceptionError::kTooManyComponents: return "perception: too many connected components";
-    case PerceptionError::kTooManyBlobs: return "perception: too many blobs";
+    case PerceptionError::kBadParams:
+      return "perception: parameter out of range";
+    case PerceptionError::kBadCamera:
+      return "perception: invalid camera model";
+    case PerceptionError::kBadFrame:
+      return "perception: frame is not 8-bit BGR of the camera's size";
+    case PerceptionError::kBadRobotMask:
+      return "perception: robot mask is not CV_8UC1 of the camera's size";
+    case PerceptionError::kTimeNotIncreasing:
+      return "perception: frame timestamps do not increase";
+    case PerceptionError::kTooManyRuns:
+      return "perception: foreground is noise (too many runs)";
+    case PerceptionError::kTooManyComponents:
+      return "perception: too many connected components";
+    case PerceptionError::kTooManyBlobs:
+      return "perception: too many blobs";
   }
   return "perception: unknown error";
 }
@@ -72,10 +80,11 @@ void PerceptionPipeline::reset() noexcept {
 }
 
 Expected<void, PerceptionError> PerceptionPipeline::set_reference(const cv::Mat& mean_bgr, const cv::Mat& sigma_bgr,
-                                                                 const cv::Mat1b& known) {
+                                                                  const cv::Mat1b& known) {
   const auto r = bg_.set_reference(mean_bgr, sigma_bgr, known);
-  if (!r) return unexpected(r.error() == BackgroundError::kBadMask ? PerceptionError::kBadParams
-                                                                    : PerceptionError::kBadFrame);
+  if (!r)
+    return unexpected(r.error() == BackgroundError::kBadMask ? PerceptionError::kBadParams
+                                                             : PerceptionError::kBadFrame);
   tracker_.clear();
   have_previous_ = false;
   had_global_change_ = false;
@@ -85,10 +94,12 @@ Expected<void, PerceptionError> PerceptionPipeline::set_reference(const cv::Mat&
 namespace {
 inline double seconds(Duration d) noexcept { return static_cast<double>(d.count()) * 1e-9; }
 
-inline int grey_at(const cv::Mat& bgr, int y, int x) noexcept {
-  const std::uint8_t* p = bgr.ptr<std::uint8_t>(y) + 3 * x;
+// Sum of the three channels of pixel x of a BGR row (3x its grey level).
+inline int grey3(const std::uint8_t* row, int x) noexcept {
+  const std::uint8_t* p = row + 3 * x;
   return p[0] + p[1] + p[2];
 }
+inline int grey_at(const cv::Mat& bgr, int y, int x) noexcept { return grey3(bgr.ptr<std::uint8_t>(y), x); }
 }  // namespace
 
 // A ghost: the outline of the blob is an edge of the model (where an object used to be) but not of the image.
@@ -98,13 +109,13 @@ bool PerceptionPipeline::is_ghost(std::size_t i, const cv::Mat& bgr) const noexc
   const int w = bgr.cols, h = bgr.rows;
   double edge_image = 0, edge_model = 0;
   int outline = 0;
-  for (int y = box.y; y < box.y + box.height; ++y) {
+  // Outline pixels in the image's interior only (the central differences need both neighbours).
+  for (int y = std::max(box.y, 1); y < std::min(box.y + box.height, h - 1); ++y) {
     const std::uint8_t* m = scratch_.ptr<std::uint8_t>(y);
-    for (int x = box.x; x < box.x + box.width; ++x) {
-      if (m[x] == 0) continue;
-      const bool inner = x > 0 && x + 1 < w && y > 0 && y + 1 < h && m[x - 1] != 0 && m[x + 1] != 0 &&
-                         scratch_(y - 1, x) != 0 && scratch_(y + 1, x) != 0;
-      if (inner || x < 1 || y < 1 || x + 2 > w || y + 2 > h) continue;
+    const std::uint8_t* mu = scratch_.ptr<std::uint8_t>(y - 1);
+    const std::uint8_t* md = scratch_.ptr<std::uint8_t>(y + 1);
+    for (int x = std::max(box.x, 1); x < std::min(box.x + box.width, w - 1); ++x) {
+      if (m[x] == 0 || (m[x - 1] != 0 && m[x + 1] != 0 && mu[x] != 0 && md[x] != 0)) continue;
       // Central differences over two pixels tolerate the outline sitting one pixel off the true edge.
       edge_image += std::abs(grey_at(bgr, y, x + 1) - grey_at(bgr, y, x - 1)) +
                     std::abs(grey_at(bgr, y + 1, x) - grey_at(bgr, y - 1, x));
@@ -129,31 +140,39 @@ float PerceptionPipeline::structure_ncc(std::size_t i, const cv::Mat& bgr, bool&
   const cv::Mat1b& state = bg_.state_image();
   const bool detecting = bg_.phase() == BackgroundPhase::kDetecting;
   const int w = bgr.cols, h = bgr.rows;
-  double sff = 0, smm = 0, sfm = 0;
+  // Integer sums: exact (the double sums they replace were exact too, far below 2^53) and cheaper per pixel.
+  std::int64_t sff = 0, smm = 0, sfm = 0;
   int n = 0, total = 0;
   for (int y = std::max(box.y, 1); y < std::min(box.y + box.height, h - 1); ++y) {
     const std::uint8_t* m = scratch_.ptr<std::uint8_t>(y);
     const std::uint8_t* st = state.ptr<std::uint8_t>(y);
+    const std::uint8_t* fu = bgr.ptr<std::uint8_t>(y - 1);
+    const std::uint8_t* fc = bgr.ptr<std::uint8_t>(y);
+    const std::uint8_t* fd = bgr.ptr<std::uint8_t>(y + 1);
+    const std::uint8_t* mu = model.ptr<std::uint8_t>(y - 1);
+    const std::uint8_t* mc = model.ptr<std::uint8_t>(y);
+    const std::uint8_t* md = model.ptr<std::uint8_t>(y + 1);
     for (int x = std::max(box.x, 1); x < std::min(box.x + box.width, w - 1); ++x) {
       if (m[x] == 0) continue;
       ++total;
       // Only where the model has statistics of its own (not still forming, not unseen).
       if (!(st[x] == 2 || (st[x] == 1 && detecting))) continue;
-      const double fx = grey_at(bgr, y, x + 1) - grey_at(bgr, y, x - 1);
-      const double fy = grey_at(bgr, y + 1, x) - grey_at(bgr, y - 1, x);
-      const double mx = grey_at(model, y, x + 1) - grey_at(model, y, x - 1);
-      const double my = grey_at(model, y + 1, x) - grey_at(model, y - 1, x);
+      const int fx = grey3(fc, x + 1) - grey3(fc, x - 1);
+      const int fy = grey3(fd, x) - grey3(fu, x);
+      const int mx = grey3(mc, x + 1) - grey3(mc, x - 1);
+      const int my = grey3(md, x) - grey3(mu, x);
       sff += fx * fx + fy * fy;
       smm += mx * mx + my * my;
       sfm += fx * mx + fy * my;
       ++n;
     }
   }
-  // Most of the blob must be judged; grey_at sums three channels (3x the grey level).
-  if (n < 16 || 5 * n < 4 * total || !(sff > 0.0) || !(smm > 0.0)) return 0.f;
-  const auto ncc = static_cast<float>(sfm / std::sqrt(sff * smm));
+  // Most of the blob must be judged; grey3 sums three channels (3x the grey level).
+  if (n < 16 || 5 * n < 4 * total || sff <= 0 || smm <= 0) return 0.f;
+  const double dff = static_cast<double>(sff), dmm = static_cast<double>(smm);
+  const auto ncc = static_cast<float>(static_cast<double>(sfm) / std::sqrt(dff * dmm));
   const double g2 = 9.0 * p_.relit_min_gradient * p_.relit_min_gradient * n;
-  relit = p_.relit_min_ncc > 0.0 && static_cast<double>(ncc) >= p_.relit_min_ncc && sff >= g2 && smm >= g2;
+  relit = p_.relit_min_ncc > 0.0 && static_cast<double>(ncc) >= p_.relit_min_ncc && dff >= g2 && dmm >= g2;
   return ncc;
 }
 
@@ -234,10 +253,13 @@ Expected<PerceptionStep, PerceptionError> PerceptionPipeline::process(const cv::
                               std::span<const cv::Rect>(keep_.data(), nkeep), have_previous_ ? final_ : cv::Mat1b());
   if (!bs) {
     switch (bs.error()) {
-      case BackgroundError::kTimeNotIncreasing: return unexpected(PerceptionError::kTimeNotIncreasing);
+      case BackgroundError::kTimeNotIncreasing:
+        return unexpected(PerceptionError::kTimeNotIncreasing);
       case BackgroundError::kBadImageSize:
-      case BackgroundError::kBadImageType: return unexpected(PerceptionError::kBadFrame);
-      default: return unexpected(PerceptionError::kBadParams);
+      case BackgroundError::kBadImageType:
+        return unexpected(PerceptionError::kBadFrame);
+      default:
+        return unexpected(PerceptionError::kBadParams);
     }
   }
   PerceptionStep step;
@@ -249,8 +271,7 @@ Expected<PerceptionStep, PerceptionError> PerceptionPipeline::process(const cv::
     had_global_change_ = true;
     last_global_change_ = t;
   }
-  const bool appearance_unreliable =
-      had_global_change_ && seconds(t - last_global_change_) <= p_.appearance_settle_s;
+  const bool appearance_unreliable = had_global_change_ && seconds(t - last_global_change_) <= p_.appearance_settle_s;
 
   // Morphology and blobs where there is foreground (nothing on a first or rebuild frame).
   split_robot(robot_mask, bs->foreground_box);
@@ -266,10 +287,14 @@ Expected<PerceptionStep, PerceptionError> PerceptionPipeline::process(const cv::
   const auto ex = blobs_.extract(cleaner_.result(), box, bgr, robot_mask);
   if (!ex) {
     switch (ex.error()) {
-      case BlobError::kTooManyRuns: return unexpected(PerceptionError::kTooManyRuns);
-      case BlobError::kTooManyComponents: return unexpected(PerceptionError::kTooManyComponents);
-      case BlobError::kTooManyBlobs: return unexpected(PerceptionError::kTooManyBlobs);
-      default: return unexpected(PerceptionError::kBadFrame);
+      case BlobError::kTooManyRuns:
+        return unexpected(PerceptionError::kTooManyRuns);
+      case BlobError::kTooManyComponents:
+        return unexpected(PerceptionError::kTooManyComponents);
+      case BlobError::kTooManyBlobs:
+        return unexpected(PerceptionError::kTooManyBlobs);
+      default:
+        return unexpected(PerceptionError::kBadFrame);
     }
   }
   const auto& blobs = blobs_.blobs();
@@ -358,8 +383,8 @@ Expected<PerceptionStep, PerceptionError> PerceptionPipeline::process(const cv::
     if (b.cls == BlobClass::kRobot) ++step.robot_blobs;
 
   if (step.detection_valid) {
-    const auto ts = tracker_.update(blobs, blob_patterns_, bgr, patterns_, t, appearance_unreliable,
-                                    bg_.mean_image(), bg_.threshold_image(), robot_mask);
+    const auto ts = tracker_.update(blobs, blob_patterns_, bgr, patterns_, t, appearance_unreliable, bg_.mean_image(),
+                                    bg_.threshold_image(), robot_mask);
     if (!ts) return unexpected(PerceptionError::kTimeNotIncreasing);
     step.track_overflow = ts->overflow;
   }

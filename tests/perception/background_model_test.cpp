@@ -248,9 +248,9 @@ TEST(BackgroundModel, SlowFramesLearnNoFasterThanAtTheNominalFrameRate) {
     f(target).setTo(cv::Vec3b(120, 130, 140));
     const MonoTime t0 = frame_time(frame);
     for (int n = 1; n <= slow_frames; ++n)
-      ASSERT_TRUE(m.process(f, t0 + std::chrono::seconds(n), {}, out));  // one frame per second
+      ASSERT_TRUE(m.process(f, t0 + std::chrono::seconds(n), {}, out));                      // one frame per second
     const double learnt = nominal ? delta * (1.0 - std::exp(-slow_frames * interval / tau))  // 15.7 DN
-                                  : delta * (1.0 - std::exp(-slow_frames * 1.0 / tau));     // 40.0 DN
+                                  : delta * (1.0 - std::exp(-slow_frames * 1.0 / tau));      // 40.0 DN
     const cv::Vec3b mu = m.mean_image().at<cv::Vec3b>(target.y + target.height / 2, target.x + target.width / 2);
     EXPECT_NEAR(mu[0], 80.0 + learnt, 1.5) << (nominal ? "nominal interval" : "time alone");
     EXPECT_NEAR(mu[2], 100.0 + learnt, 1.5) << (nominal ? "nominal interval" : "time alone");
@@ -322,8 +322,8 @@ TEST(BackgroundModel, AnUncoveredLensReturnsToTheModelFromBeforeTheCover) {
 // the rebuild and stands still (learnt by the rebuilt model in phase 1) is foreground again.
 TEST(BackgroundModel, AGradualReturnOfTheSceneReturnsToTheKeptModel) {
   const cv::Size size(96, 64);
-  const int body_cols = 70;                    // the body covers columns [0, 70): 73 % of the view
-  const cv::Rect stander(78, 20, 10, 30);      // walks in during the rebuild, then stands still
+  const int body_cols = 70;                // the body covers columns [0, 70): 73 % of the view
+  const cv::Rect stander(78, 20, 10, 30);  // walks in during the rebuild, then stands still
   for (const int check : {30, 0}) {
     BackgroundParams p;
     p.build_duration_s = 0.5;
@@ -463,8 +463,7 @@ TEST(BackgroundModel, AGlobalChangeCarriesThePersonNotTheirWholeBox) {
   for (int y = 0; y < size.height; ++y)
     for (int x = 0; x < size.width; ++x) {
       const double g = 0.5 + 0.5 * x / (size.width - 1.0);
-      for (int ch = 0; ch < 3; ++ch)
-        dimmed(y, x)[ch] = cv::saturate_cast<std::uint8_t>(with_person(y, x)[ch] * g);
+      for (int ch = 0; ch < 3; ++ch) dimmed(y, x)[ch] = cv::saturate_cast<std::uint8_t>(with_person(y, x)[ch] * g);
     }
   cv::Mat1b protect(size, static_cast<std::uint8_t>(0));
   protect(box).setTo(255);
@@ -509,7 +508,8 @@ TEST(BackgroundModel, AGlobalChangeCarriesThePersonNotTheirWholeBox) {
   // keep_pixels of another size is refused.
   BackgroundModel m = make(BackgroundParams{}, size);
   cv::Mat1b out;
-  EXPECT_FALSE(m.process(room, frame_time(0), {}, out, {}, keep, cv::Mat1b(cv::Size(8, 8), static_cast<std::uint8_t>(0))));
+  EXPECT_FALSE(
+      m.process(room, frame_time(0), {}, out, {}, keep, cv::Mat1b(cv::Size(8, 8), static_cast<std::uint8_t>(0))));
 }
 
 // A global change with a commissioning reference: the model restarts from the reference carried by the new gain.
@@ -654,7 +654,8 @@ TEST(BackgroundModel, StridedUpdateKeepsTheTimeConstant) {
     cv::Mat1b out;
     int frame = 0;
     // Enough frames before the step for the cumulative start to give way to the exponential.
-    for (; frame < 120; ++frame) ASSERT_TRUE(m.process(cv::Mat3b(size, cv::Vec3b(100, 100, 100)), frame_time(frame), {}, out));
+    for (; frame < 120; ++frame)
+      ASSERT_TRUE(m.process(cv::Mat3b(size, cv::Vec3b(100, 100, 100)), frame_time(frame), {}, out));
     const int step_frame = frame;
     for (; frame < step_frame + 30; ++frame)
       ASSERT_TRUE(m.process(cv::Mat3b(size, cv::Vec3b(110, 110, 110)), frame_time(frame), {}, out));
@@ -872,6 +873,40 @@ TEST(BackgroundModel, ThresholdStraddlingColourIsNotASecondMode) {
   EXPECT_NE(run(2, 0.0), one_gaussian);
   const auto total = [](const std::vector<int>& v) { return std::accumulate(v.begin(), v.end(), 0LL); };
   EXPECT_GT(total(one_gaussian), 0);  // the target straddles the threshold: partly foreground
+}
+
+// The flicker counter of a pixel rises by flicker_step per toggle of the caller's mask inside the box, up to
+// flicker_cap, and nowhere else (the header's definition). An odd-sized image and box exercise both the 16-pixel
+// and the per-pixel path; enough toggles reach the cap.
+TEST(BackgroundModel, TogglesRaiseTheFlickerCounterInsideTheBoxUpToTheCap) {
+  const cv::Size size(53, 29);
+  const cv::Rect box(3, 2, 41, 23);
+  BackgroundParams p;
+  p.flicker_step = 40;
+  p.flicker_cap = 100;
+  p.flicker_dynamic = 50;
+  BackgroundModel m = make(p, size);
+  std::mt19937 rng(7);
+  std::bernoulli_distribution on(0.5);
+  cv::Mat1b prev(size, static_cast<std::uint8_t>(0)), cur(size);
+  cv::Mat1i toggles(size, 0);
+  for (int k = 0; k < 4; ++k) {
+    for (int y = 0; y < size.height; ++y)
+      for (int x = 0; x < size.width; ++x) cur(y, x) = on(rng) ? static_cast<std::uint8_t>(1 + (x % 200)) : 0;
+    for (int y = box.y; y < box.y + box.height; ++y)
+      for (int x = box.x; x < box.x + box.width; ++x) toggles(y, x) += (prev(y, x) != 0) != (cur(y, x) != 0);
+    m.add_toggles(prev, cur, box);
+    cur.copyTo(prev);
+  }
+  int capped = 0, mismatches = 0;
+  for (int y = 0; y < size.height; ++y)
+    for (int x = 0; x < size.width; ++x) {
+      const int expected = std::min(p.flicker_cap, p.flicker_step * toggles(y, x));
+      capped += expected == p.flicker_cap;
+      mismatches += m.flicker_image()(y, x) != expected;
+    }
+  EXPECT_EQ(mismatches, 0);
+  EXPECT_GT(capped, 50);  // the cap is reached (3 or 4 toggles of 4)
 }
 
 }  // namespace
