@@ -8,10 +8,11 @@ safetyd_add_gtest(perception_alloc_test unit SOURCES perception_alloc_test.cpp L
 if(TARGET safety_eval_core)
   safetyd_add_gtest(perception_eval_scoring_test unit SOURCES eval_scoring_test.cpp LIBS safety_eval_core)
 endif()
-# safety-eval detect --cdnet end to end, on a synthetic CDnet-layout sequence the test writes.
+# safety-eval detect end to end: --cdnet on a synthetic CDnet-layout sequence the test writes; --scenario --repeat.
 if(TARGET safety-eval)
   safetyd_add_gtest(perception_detect_cdnet_cli_test integration SOURCES detect_cdnet_cli_test.cpp LIBS safetyd_opencv)
-  target_compile_definitions(perception_detect_cdnet_cli_test PRIVATE SAFETY_EVAL_BIN="$<TARGET_FILE:safety-eval>")
+  target_compile_definitions(perception_detect_cdnet_cli_test PRIVATE SAFETY_EVAL_BIN="$<TARGET_FILE:safety-eval>"
+                                                            SAFETYD_SOURCE_DIR="${SAFETYD_ROOT}")
   add_dependencies(perception_detect_cdnet_cli_test safety-eval)
 endif()
 # Perception in a crowd, on the soak's generated scene (tests/perception/crowd_recall.sh says why this scene).

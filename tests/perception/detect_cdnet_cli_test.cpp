@@ -1,9 +1,11 @@
-// safety-eval detect --cdnet end to end on a tiny synthetic sequence in the CDnet 2014 layout, written by the
+// safety-eval detect end to end: --cdnet on a tiny synthetic sequence in the CDnet 2014 layout, written by the
 // test: a textured scene with sensor noise and a square walking across it. Truth follows from the drawing:
 // the square is 255, a 2-pixel band around it is 170 (unknown, CDnet marks boundaries so), a band of
-// shadow (50) beside it, the ROI excludes the 8 left columns and the temporal ROI is frames 40..80.
+// shadow (50) beside it, the ROI excludes the 8 left columns and the temporal ROI is frames 40..80; and
+// --scenario --repeat on a bundled scenario (below).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -65,8 +67,8 @@ TEST(DetectCdnetCli, ScoresASyntheticCdnetSequence) {
     ASSERT_TRUE(cv::imwrite((dir / "groundtruth" / name).string(), gt));
   }
   const fs::path out = dir / "out.json";
-  const std::string cmd = std::string(SAFETY_EVAL_BIN) + " detect --cdnet " + dir.string() +
-                          " --compare-mog2 --json > " + out.string();
+  const std::string cmd =
+      std::string(SAFETY_EVAL_BIN) + " detect --cdnet " + dir.string() + " --compare-mog2 --json > " + out.string();
   ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
   std::stringstream ss;
   ss << std::ifstream(out).rdbuf();
@@ -80,6 +82,45 @@ TEST(DetectCdnetCli, ScoresASyntheticCdnetSequence) {
   ASSERT_NE(mog, std::string::npos) << json;
   EXPECT_GE(json_number(json, "f_measure", mog), 0.0) << json;
   EXPECT_GT(json_number(json, "time_ratio_vs_mog2"), 0.0) << json;
+}
+
+std::string run_json(const std::string& args, const std::string& name) {
+  const fs::path out =
+      fs::temp_directory_path() / (name + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) + ".json");
+  const std::string cmd = std::string(SAFETY_EVAL_BIN) + " " + args + " > " + out.string();
+  EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  std::stringstream ss;
+  ss << std::ifstream(out).rdbuf();
+  fs::remove(out);
+  return ss.str();
+}
+
+// --repeat N scores the first run only (the scores equal a single run's) and times every run; the timing over
+// each frame's fastest run can be no slower than the first run's, sample by sample, so neither its median nor
+// its p99 can exceed the first run's (a property of the minimum, not a timing threshold).
+TEST(DetectScenarioCli, RepeatScoresTheFirstRunAndTimesEveryRun) {
+  const std::string scenario = std::string(SAFETYD_SOURCE_DIR) + "/config/scenarios/walk_in_stop.toml";
+  const std::string once = run_json("detect --scenario " + scenario + " --max-frames 12 --json", "safetyd_rep1_");
+  const std::string thrice =
+      run_json("detect --scenario " + scenario + " --max-frames 12 --repeat 3 --compare-mog2 --json", "safetyd_rep3_");
+  for (const char* key : {"tp", "fp", "fn", "tn", "person_frames"})
+    EXPECT_EQ(json_number(once, key), json_number(thrice, key)) << key << "\n" << once << "\n" << thrice;
+  EXPECT_EQ(json_number(thrice, "repeat"), 3.0) << thrice;
+  const std::size_t runs = thrice.find("\"cpu_p99_over_median_per_run\":[");
+  ASSERT_NE(runs, std::string::npos) << thrice;
+  const std::size_t end = thrice.find(']', runs);
+  EXPECT_EQ(std::count(thrice.begin() + static_cast<std::ptrdiff_t>(runs),
+                       thrice.begin() + static_cast<std::ptrdiff_t>(end), ','),
+            2)
+      << "three runs expected: " << thrice;
+  const std::size_t fast = thrice.find("\"fastest_of_runs\":");
+  ASSERT_NE(fast, std::string::npos) << thrice;
+  for (const char* key : {"cpu_ms_per_frame_median", "cpu_ms_per_frame_p99", "ms_per_frame_median"}) {
+    const double first = json_number(thrice, key), fastest = json_number(thrice, key, fast);
+    EXPECT_GT(fastest, 0.0) << key << "\n" << thrice;
+    EXPECT_LE(fastest, first) << key << "\n" << thrice;
+  }
+  EXPECT_GT(json_number(thrice, "cpu_time_ratio_vs_mog2", fast), 0.0) << thrice;
 }
 
 }  // namespace

@@ -6,12 +6,14 @@
 //                     count as neither), person_frame_recall, id_switches, timing
 //   --cdnet DIR       CDnet 2014 folder, scored the CDnet way (temporal ROI frames, ROI pixels, 85/170 ignored)
 //   --wallflower DIR  Wallflower protocol: frames 0-247 in, frame 247 scored against its hand segmentation
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <ctime>
 #include <iostream>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include <opencv2/imgcodecs.hpp>
@@ -37,12 +39,16 @@ struct DetectOptions {
   double fps = 30.0;
   std::int64_t max_frames = -1;
   int robot_margin_px = 3;
-  std::string dump_dir;   // scenario: write image, truth and masks as PNGs here (diagnostics)
-  int dump_every = 30;    // ... every this many frames
+  std::string dump_dir;          // scenario: write image, truth and masks as PNGs here (diagnostics)
+  int dump_every = 30;           // ... every this many frames
   bool no_reference = false;     // scenario: start without the commissioning reference
   int reference_frames = 30;     // scenario: frames of the empty scene averaged into the reference
   SecondModeOption second_mode;  // BackgroundParams::second_mode_* for experiments; -1 = the product default
   bool trace_misses = false;     // scenario: each uncovered person-frame on stderr
+  bool trace_times = false;      // scenario: each frame's perception time and load on stderr
+  // scenario: run the scenario this many times; the first is scored, all are timed, and the tail is also taken
+  // over each frame's fastest run (a shared machine's bursts of stolen time hit one run, not all).
+  int repeat = 1;
   // scenario: perception sees frame f at time origin + (t_f - origin) * time_stretch, as a daemon that runs
   // time_stretch times slower than an unpaced simulated source stamps its frames (arrival time). 1 = scene time.
   double time_stretch = 1.0;
@@ -60,9 +66,7 @@ vision::PerceptionParams perception_params(const DetectOptions& o) {
 }
 
 using Clock = std::chrono::steady_clock;
-double ms_since(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
+double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
 // CPU time of this thread: on a shared machine, time the thread was preempted does not count.
 double thread_cpu_ms() {
   timespec ts{};
@@ -77,6 +81,26 @@ struct Timing {
     cpu.ms.insert(cpu.ms.end(), o.cpu.ms.begin(), o.cpu.ms.end());
   }
 };
+// Sample i of the result is the fastest of the runs' sample i (wall and CPU separately); runs of unequal length
+// are cut to the shortest.
+Timing fastest_per_sample(const std::vector<Timing>& runs) {
+  Timing t;
+  if (runs.empty()) return t;
+  std::size_t n = runs.front().cpu.ms.size();
+  for (const Timing& r : runs) n = std::min({n, r.cpu.ms.size(), r.wall.ms.size()});
+  t.wall.ms.assign(n, 0.0);
+  t.cpu.ms.assign(n, 0.0);
+  for (std::size_t i = 0; i < n; ++i) {
+    double w = runs.front().wall.ms[i], c = runs.front().cpu.ms[i];
+    for (const Timing& r : runs) {
+      w = std::min(w, r.wall.ms[i]);
+      c = std::min(c, r.cpu.ms[i]);
+    }
+    t.wall.ms[i] = w;
+    t.cpu.ms[i] = c;
+  }
+  return t;
+}
 class Stopwatch {
  public:
   Stopwatch() : t0_(Clock::now()), c0_(thread_cpu_ms()) {}
@@ -88,6 +112,7 @@ class Stopwatch {
     into.cpu.ms.push_back(c);
     return w;
   }
+
  private:
   Clock::time_point t0_;
   double c0_;
@@ -154,7 +179,7 @@ void dump_frame(const std::string& dir, std::int64_t f, std::size_t c, const sim
   for (const vision::Track& tr : p.tracks()) {
     const cv::Scalar col = tr.support == vision::TrackSupport::kDetected ? cv::Scalar(0, 255, 0)
                            : tr.support == vision::TrackSupport::kHeld   ? cv::Scalar(255, 255, 0)
-                                                                          : cv::Scalar(0, 0, 255);
+                                                                         : cv::Scalar(0, 0, 255);
     cv::rectangle(vis, tr.box, col, 1);
     cv::putText(vis, std::to_string(tr.id), tr.box.tl(), cv::FONT_HERSHEY_PLAIN, 1.0, col);
   }
@@ -223,21 +248,30 @@ int run_scenario(const DetectOptions& o) {
   vision::PerceptionParams params = perception_params(o);
   // The camera's frame interval, as the daemon sets it from cameras.fps.
   params.background.nominal_frame_interval_s = o.no_learn_clamp ? 0.0 : 1.0 / spec->fps;
-  std::array<std::unique_ptr<vision::PerceptionPipeline>, 2> pipes;
-  for (std::size_t c = 0; c < 2; ++c) {
-    auto p = vision::PerceptionPipeline::create(sim.rig().cameras[c].model, params);
-    if (!p) return fail(std::string("camera ") + std::to_string(c) + ": " + vision::to_string(p.error()));
-    pipes[c] = std::make_unique<vision::PerceptionPipeline>(std::move(p).value());
-  }
+  std::optional<Reference> ref;
   if (!o.no_reference) {
-    auto ref = commissioning_reference(*spec, o.reference_frames);
-    if (!ref) return fail(ref.error());
-    for (std::size_t c = 0; c < 2; ++c) {
-      const auto r = pipes[c]->set_reference(ref->mean[c], ref->sigma[c], ref->known[c]);
-      if (!r) return fail(std::string("reference: ") + vision::to_string(r.error()));
-    }
+    auto r = commissioning_reference(*spec, o.reference_frames);
+    if (!r) return fail(r.error());
+    ref = std::move(r).value();
   }
+  using Pipes = std::array<std::unique_ptr<vision::PerceptionPipeline>, 2>;
+  // Fresh pipelines for a run of the scenario; an empty string on success.
+  const auto make_pipes = [&](Pipes& pipes) -> std::string {
+    for (std::size_t c = 0; c < 2; ++c) {
+      auto p = vision::PerceptionPipeline::create(sim.rig().cameras[c].model, params);
+      if (!p) return std::string("camera ") + std::to_string(c) + ": " + vision::to_string(p.error());
+      pipes[c] = std::make_unique<vision::PerceptionPipeline>(std::move(p).value());
+      if (ref) {
+        const auto r = pipes[c]->set_reference(ref->mean[c], ref->sigma[c], ref->known[c]);
+        if (!r) return std::string("reference: ") + vision::to_string(r.error());
+      }
+    }
+    return {};
+  };
+  Pipes pipes;
+  if (const std::string e = make_pipes(pipes); !e.empty()) return fail(e);
   std::array<Mog2, 2> mog;
+  Timing mog_all;  // both cameras' MOG2 times in the order of all_times
   std::array<sim::RenderedCamera, 2> out;
   sim::FrameTruth truth;
   sim.allocate(out, truth);
@@ -250,26 +284,40 @@ int run_scenario(const DetectOptions& o) {
   bool faults = !spec->camera_faults.empty();
   std::string first_error;
   const std::int64_t n = o.max_frames >= 0 ? std::min(o.max_frames, sim.frame_count()) : sim.frame_count();
-  const cv::Mat kernel = cv::getStructuringElement(cv::MORPH_ELLIPSE,
-                                                   {2 * o.robot_margin_px + 1, 2 * o.robot_margin_px + 1});
+  const cv::Mat kernel =
+      cv::getStructuringElement(cv::MORPH_ELLIPSE, {2 * o.robot_margin_px + 1, 2 * o.robot_margin_px + 1});
   cv::Mat1b robot;
-  std::vector<TruePerson> people;
+  // The robot mask the geometry layer will give: the arm's true pixels with a safety margin.
+  const auto robot_mask = [&](const sim::RenderedCamera& rc) -> const cv::Mat1b& {
+    cv::compare(rc.labels, sim::kLabelRobot, robot, cv::CMP_EQ);
+    if (o.robot_margin_px > 0) cv::dilate(robot, robot, kernel);
+    return robot;
+  };
+  // Scene time of frame f (set t_origin at frame 0), once per frame in integer nanoseconds: at stretch 1 this is
+  // the scene time exactly.
   MonoTime t_origin{};
+  const auto frame_time = [&](const sim::FrameTruth& tr) {
+    return t_origin + Duration{static_cast<std::int64_t>(
+                          std::llround(static_cast<double>((tr.timestamp - t_origin).count()) * o.time_stretch))};
+  };
+  std::vector<TruePerson> people;
   for (std::int64_t f = 0; f < n; ++f) {
     sim.render(f, out, truth);
     if (f == 0) t_origin = truth.timestamp;
-    // Once per frame, in integer nanoseconds: at stretch 1 this is the scene time exactly.
-    const MonoTime t = t_origin + Duration{static_cast<std::int64_t>(std::llround(
-                                      static_cast<double>((truth.timestamp - t_origin).count()) * o.time_stretch))};
+    const MonoTime t = frame_time(truth);
     for (std::size_t c = 0; c < 2; ++c) {
       const sim::RenderedCamera& rc = out[c];
-      // The robot mask the geometry layer will give: the arm's true pixels with a safety margin.
-      cv::compare(rc.labels, sim::kLabelRobot, robot, cv::CMP_EQ);
-      if (o.robot_margin_px > 0) cv::dilate(robot, robot, kernel);
+      robot_mask(rc);
       const Stopwatch sw;
       const auto st = pipes[c]->process(rc.image, t, robot);
-      sw.stop(times[c]);
+      const double ms = sw.stop(times[c]);
       sw.stop(all_times);
+      if (o.trace_times)
+        std::fprintf(stderr,
+                     "time frame %lld camera %zu: %.3f ms cpu %.3f ms, raw fg %u px, %u person blobs, %u tracks%s\n",
+                     static_cast<long long>(f), c, ms, times[c].cpu.ms.back(),
+                     st ? static_cast<unsigned>(st->background.foreground_pixels) : 0u, st ? st->person_blobs : 0u,
+                     st ? st->tracks : 0u, st && st->background.global_change ? ", global change" : "");
       if (!st) {
         if (errors++ == 0) first_error = vision::to_string(st.error());
         continue;
@@ -290,12 +338,44 @@ int run_scenario(const DetectOptions& o) {
                      static_cast<long long>(f), c, static_cast<unsigned long long>(missed),
                      static_cast<unsigned long long>(seen), pipes[c]->tracks().size());
       cam_coverage[c].add_frame(static_cast<int>(c), people, rc.person_index, pipes[c]->tracks());
-      if (o.compare_mog2) score_labels(mog[c].apply(rc.image), rc.labels, pipes[c]->valid_mask(), mog[c].px);
+      if (o.compare_mog2) {
+        score_labels(mog[c].apply(rc.image), rc.labels, pipes[c]->valid_mask(), mog[c].px);
+        mog_all.wall.ms.push_back(mog[c].time.wall.ms.back());
+        mog_all.cpu.ms.push_back(mog[c].time.cpu.ms.back());
+      }
       if (!o.dump_dir.empty() && f % o.dump_every == 0) dump_frame(o.dump_dir, f, c, rc, *pipes[c]);
     }
     faults = faults || truth.camera_covered[0] || truth.camera_covered[1] || truth.camera_frozen[0] ||
              truth.camera_frozen[1];
   }
+  // Timing-only runs (--repeat): the same frames through fresh pipelines (and MOG2s), in the same order.
+  std::vector<Timing> run_times(1, all_times), run_mog(1, mog_all);
+  for (int r = 1; r < o.repeat; ++r) {
+    Pipes rp;
+    if (const std::string e = make_pipes(rp); !e.empty()) return fail(e);
+    std::array<Mog2, 2> rm;
+    Timing ours, theirs;
+    for (std::int64_t f = 0; f < n; ++f) {
+      sim.render(f, out, truth);
+      if (f == 0) t_origin = truth.timestamp;
+      const MonoTime t = frame_time(truth);
+      for (std::size_t c = 0; c < 2; ++c) {
+        robot_mask(out[c]);
+        const Stopwatch sw;
+        const auto st = rp[c]->process(out[c].image, t, robot);
+        sw.stop(ours);
+        if (!st) return fail("repeat run " + std::to_string(r) + ": " + vision::to_string(st.error()));
+        if (o.compare_mog2) {
+          rm[c].apply(out[c].image);
+          theirs.wall.ms.push_back(rm[c].time.wall.ms.back());
+          theirs.cpu.ms.push_back(rm[c].time.cpu.ms.back());
+        }
+      }
+    }
+    run_times.push_back(std::move(ours));
+    run_mog.push_back(std::move(theirs));
+  }
+  const Timing fastest = fastest_per_sample(run_times), mog_fastest = fastest_per_sample(run_mog);
   PixelCounts total = px[0];
   total += px[1];
   Mog2 mog_total;
@@ -314,7 +394,10 @@ int run_scenario(const DetectOptions& o) {
     j.field("person_frame_recall", coverage.recall()).field("person_frames", coverage.instances());
     j.field("id_switches", coverage.id_switches());
     write_timing(j, all_times);
-    j.field("global_changes", global_changes).field("returns_to_previous_model", returns).field("ghosts_relearnt", ghosts).field("track_overflow", overflow);
+    j.field("global_changes", global_changes)
+        .field("returns_to_previous_model", returns)
+        .field("ghosts_relearnt", ghosts)
+        .field("track_overflow", overflow);
     j.field("errors", errors);
     if (errors > 0) j.field("first_error", first_error);
     j.begin_array("cameras");
@@ -333,19 +416,35 @@ int run_scenario(const DetectOptions& o) {
     }
     j.end();
     if (o.compare_mog2) write_mog2(j, mog_total, all_times, false);
+    if (o.repeat > 1) {
+      j.field("repeat", o.repeat);
+      j.begin_array("cpu_p99_over_median_per_run");
+      for (const Timing& rt : run_times) j.value(rt.cpu.p99() / std::max(rt.cpu.median(), 1e-9));
+      j.end();
+      j.begin_object("fastest_of_runs");
+      write_timing(j, fastest);
+      j.field("cpu_p99_over_median", fastest.cpu.p99() / std::max(fastest.cpu.median(), 1e-9));
+      if (o.compare_mog2) {
+        j.field("mog2_cpu_ms_per_frame_median", mog_fastest.cpu.median());
+        j.field("cpu_time_ratio_vs_mog2", fastest.cpu.median() / std::max(mog_fastest.cpu.median(), 1e-9));
+      }
+      j.end();
+    }
     std::cout << j.str() << "\n";
   } else {
     std::printf("scenario %s: %lld frames x 2 cameras%s\n", spec->name.c_str(), static_cast<long long>(n),
                 faults ? " (camera faults)" : "");
     print_counts("ours", total, all_times);
-    std::printf("       person_frame_recall %.4f over %llu person-frames, id_switches %llu, global changes %llu, "
-                "errors %llu\n",
-                coverage.recall(), static_cast<unsigned long long>(coverage.instances()),
-                static_cast<unsigned long long>(coverage.id_switches()),
-                static_cast<unsigned long long>(global_changes), static_cast<unsigned long long>(errors));
+    std::printf(
+        "       person_frame_recall %.4f over %llu person-frames, id_switches %llu, global changes %llu, "
+        "errors %llu\n",
+        coverage.recall(), static_cast<unsigned long long>(coverage.instances()),
+        static_cast<unsigned long long>(coverage.id_switches()), static_cast<unsigned long long>(global_changes),
+        static_cast<unsigned long long>(errors));
     if (o.compare_mog2) {
       print_counts("mog2", mog_total.px, mog_total.time);
-      std::printf("       time ratio ours/mog2 %.3f (cpu %.3f)\n", all_times.wall.median() / mog_total.time.wall.median(),
+      std::printf("       time ratio ours/mog2 %.3f (cpu %.3f)\n",
+                  all_times.wall.median() / mog_total.time.wall.median(),
                   all_times.cpu.median() / mog_total.time.cpu.median());
     }
   }
@@ -353,8 +452,7 @@ int run_scenario(const DetectOptions& o) {
 }
 
 // ----------------------------------------------------------------------------------------------------------
-Expected<vision::PerceptionPipeline, std::string> ordinary_pipeline(int width, int height,
-                                                                    const DetectOptions& o) {
+Expected<vision::PerceptionPipeline, std::string> ordinary_pipeline(int width, int height, const DetectOptions& o) {
   vision::PerceptionParams params = perception_params(o);
   params.pattern.up_in_camera = Eigen::Vector3d(0.0, -1.0, 0.0);  // a camera looking sideways: image up
   auto p = vision::PerceptionPipeline::create(ordinary_camera(width, height), params);
@@ -426,7 +524,7 @@ int run_wallflower(const DetectOptions& o) {
   std::uint64_t errors = 0;
   std::string first_error;
   std::vector<int> global_changes;  // frames declared a global illumination change (the model rebuilt)
-  double eval_changed_share = 0.0;   // the scored frame: changed share of the pixels believed background
+  double eval_changed_share = 0.0;  // the scored frame: changed share of the pixels believed background
   for (int n = 0; n <= seq->eval_frame; ++n) {
     const cv::Mat frame = cv::imread(seq->frame_path(n), cv::IMREAD_COLOR);
     if (frame.empty()) return fail(seq->frame_path(n) + ": cannot read");
@@ -499,13 +597,14 @@ void register_detect(CLI::App& app, int& exit_code) {
   CLI::App* cmd = app.add_subcommand("detect", "perception against ground truth (and OpenCV MOG2)");
   auto* sc = cmd->add_option("--scenario", opts->scenario, "simulator scenario TOML")->check(CLI::ExistingFile);
   auto* cd = cmd->add_option("--cdnet", opts->cdnet, "CDnet 2014 sequence folder")->check(CLI::ExistingDirectory);
-  auto* wf = cmd->add_option("--wallflower", opts->wallflower, "Wallflower sequence folder")
-                 ->check(CLI::ExistingDirectory);
+  auto* wf =
+      cmd->add_option("--wallflower", opts->wallflower, "Wallflower sequence folder")->check(CLI::ExistingDirectory);
   sc->excludes(cd)->excludes(wf);
   cd->excludes(wf);
   cmd->add_flag("--compare-mog2", opts->compare_mog2, "also run OpenCV MOG2 on the same frames");
   cmd->add_flag("--json", opts->json, "print one JSON object");
-  cmd->add_option("--fps", opts->fps, "frame rate of CDnet/Wallflower footage (timestamps)")->check(CLI::PositiveNumber);
+  cmd->add_option("--fps", opts->fps, "frame rate of CDnet/Wallflower footage (timestamps)")
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--max-frames", opts->max_frames, "stop after this many frames");
   cmd->add_option("--robot-margin", opts->robot_margin_px, "scenario: robot mask dilation in pixels")
       ->check(CLI::Range(0, 50));
@@ -526,11 +625,21 @@ void register_detect(CLI::App& app, int& exit_code) {
   cmd->add_flag("--no-return", opts->no_return,
                 "experiment: rebuild after every global change (no return to the previous model)");
   cmd->add_flag("--trace-misses", opts->trace_misses, "scenario: each person-frame no track covers, on stderr");
+  cmd->add_option("--repeat", opts->repeat,
+                  "scenario: run it N times (the first scored, all timed); also report the timing of each frame's "
+                  "fastest run")
+      ->check(CLI::Range(1, 20));
+  cmd->add_flag("--trace-times", opts->trace_times,
+                "scenario: each frame's perception time (wall, CPU) with its foreground, blobs and tracks, on stderr");
   cmd->callback([opts, &exit_code] {
-    if (!opts->scenario.empty()) exit_code = run_scenario(*opts);
-    else if (!opts->cdnet.empty()) exit_code = run_cdnet(*opts);
-    else if (!opts->wallflower.empty()) exit_code = run_wallflower(*opts);
-    else exit_code = fail("give one of --scenario, --cdnet, --wallflower");
+    if (!opts->scenario.empty())
+      exit_code = run_scenario(*opts);
+    else if (!opts->cdnet.empty())
+      exit_code = run_cdnet(*opts);
+    else if (!opts->wallflower.empty())
+      exit_code = run_wallflower(*opts);
+    else
+      exit_code = fail("give one of --scenario, --cdnet, --wallflower");
   });
 }
 
