@@ -9,17 +9,19 @@ namespace safetyd::vision {
 
 const char* to_string(PatternError e) noexcept {
   switch (e) {
-    case PatternError::kBadCamera: return "pattern: invalid camera model";
-    case PatternError::kBadInput: return "pattern: bad input";
-    case PatternError::kOutsideImageCircle: return "pattern: region outside the image circle";
-    case PatternError::kDegenerate: return "pattern: region has no angular extent";
+    case PatternError::kBadCamera:
+      return "pattern: invalid camera model";
+    case PatternError::kBadInput:
+      return "pattern: bad input";
+    case PatternError::kOutsideImageCircle:
+      return "pattern: region outside the image circle";
+    case PatternError::kDegenerate:
+      return "pattern: region has no angular extent";
   }
   return "pattern: unknown error";
 }
 
-bool PatternParams::valid() const noexcept {
-  return up_in_camera.allFinite() && up_in_camera.norm() > 1e-6;
-}
+bool PatternParams::valid() const noexcept { return up_in_camera.allFinite() && up_in_camera.norm() > 1e-6; }
 
 Expected<PatternExtractor, PatternError> PatternExtractor::create(const Kb4CameraD& camera,
                                                                   const PatternParams& params) {
@@ -180,30 +182,40 @@ float PatternExtractor::match_nearby(const cv::Mat& bgr, const Pattern& ref, int
       window_[static_cast<std::size_t>(j * ww + i)] = static_cast<std::int16_t>(g);
     }
   }
-  // Reference statistics over its foreground samples.
+  // The reference samples that take part, in sample order: its foreground ones when it has any, else all but
+  // those outside the image. Listed once with their window offsets instead of tested at every shift.
   bool any = false;
   for (std::size_t k = 0; k < static_cast<std::size_t>(kPatternSamples); ++k) any = any || ref.mask[k] == 1;
+  std::size_t nref = 0;
+  for (int j = 0; j < kPatternHeight; ++j) {
+    for (int i = 0; i < kPatternWidth; ++i) {
+      const auto k = static_cast<std::size_t>(j * kPatternWidth + i);
+      if (ref.mask[k] == 2 || (any && ref.mask[k] != 1)) continue;
+      ref_offset_[nref] = (j + s) * ww + (i + s);
+      ref_grey_[nref] = ref.grey[k];
+      ++nref;
+    }
+  }
   float best_ncc = -1.f;
   int best_dx = 0, best_dy = 0;
   for (int dy = -s; dy <= s; ++dy) {
     for (int dx = -s; dx <= s; ++dx) {
-      double sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
+      // Integer sums: grey levels are integers, so these equal the double sums exactly (far below 2^31).
+      std::int32_t sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
       int n = 0;
-      for (int j = 0; j < kPatternHeight; ++j) {
-        for (int i = 0; i < kPatternWidth; ++i) {
-          const auto k = static_cast<std::size_t>(j * kPatternWidth + i);
-          if (ref.mask[k] == 2 || (any && ref.mask[k] != 1)) continue;
-          const int g = window_[static_cast<std::size_t>((j + s + dy) * ww + (i + s + dx))];
-          if (g < 0) continue;
-          const double x = ref.grey[k], y = g;
-          sa += x, sb += y, saa += x * x, sbb += y * y, sab += x * y;
-          ++n;
-        }
+      const int shift = dy * ww + dx;
+      for (std::size_t t = 0; t < nref; ++t) {
+        const int g = window_[static_cast<std::size_t>(ref_offset_[t] + shift)];
+        if (g < 0) continue;
+        const int x = ref_grey_[t];
+        sa += x, sb += g, saa += x * x, sbb += g * g, sab += x * g;
+        ++n;
       }
       if (n < 8) continue;
-      const double va = saa - sa * sa / n, vb = sbb - sb * sb / n;
+      const double dsa = sa, dsb = sb;
+      const double va = saa - dsa * dsa / n, vb = sbb - dsb * dsb / n;
       if (va < n * 1.0 || vb < n * 1.0) continue;
-      const auto c = static_cast<float>((sab - sa * sb / n) / std::sqrt(va * vb));
+      const auto c = static_cast<float>((sab - dsa * dsb / n) / std::sqrt(va * vb));
       if (c > best_ncc) best_ncc = c, best_dx = dx, best_dy = dy;
     }
   }

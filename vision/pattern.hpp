@@ -35,14 +35,14 @@ struct PatternView {
 };
 
 struct PatternFeatures {
-  float azimuth = 0.f;    // rad, around the optical axis
-  float incidence = 0.f;  // rad, from the optical axis
-  float width = 0.f;      // angular width  (tangent-plane units, ~rad)
-  float height = 0.f;     // angular height (tangent-plane units, ~rad)
-  float brightness = 0.f; // mean grey level of the blob's pixels
-  float chroma_r = 0.f;   // r / (b + g + r)
-  float chroma_g = 0.f;   // g / (b + g + r)
-  float area = 0.f;       // pixels
+  float azimuth = 0.f;     // rad, around the optical axis
+  float incidence = 0.f;   // rad, from the optical axis
+  float width = 0.f;       // angular width  (tangent-plane units, ~rad)
+  float height = 0.f;      // angular height (tangent-plane units, ~rad)
+  float brightness = 0.f;  // mean grey level of the blob's pixels
+  float chroma_r = 0.f;    // r / (b + g + r)
+  float chroma_g = 0.f;    // g / (b + g + r)
+  float area = 0.f;        // pixels
 };
 
 struct Pattern {
@@ -62,7 +62,7 @@ struct PatternParams {
 class PatternExtractor {
  public:
   [[nodiscard]] static Expected<PatternExtractor, PatternError> create(const Kb4CameraD& camera,
-                                                                      const PatternParams& params);
+                                                                       const PatternParams& params);
 
   // The virtual camera looking at `centre` whose field of view spans the image points `outline` (e.g. a blob's
   // extreme pixels; each is taken with its pixel's full extent).
@@ -89,8 +89,8 @@ class PatternExtractor {
   // where they were last segmented); `best` receives the view at the best shift.
   // Samples on `hidden` (CV_8UC1 nonzero, e.g. the robot mask; may be empty) are not used: the arm standing
   // still matches itself, which says nothing about a person.
-  [[nodiscard]] float match_nearby(const cv::Mat& bgr, const Pattern& reference, int max_shift,
-                                   PatternView& best, const cv::Mat1b& hidden = cv::Mat1b()) const noexcept;
+  [[nodiscard]] float match_nearby(const cv::Mat& bgr, const Pattern& reference, int max_shift, PatternView& best,
+                                   const cv::Mat1b& hidden = cv::Mat1b()) const noexcept;
 
   // Share of the foreground samples of `reference`, taken at `view`, where the frame lies within the
   // background model: |grey(bgr) - grey(mean)| <= grey(threshold) (mean: the model's CV_8UC3 mean, threshold: its
@@ -116,6 +116,9 @@ class PatternExtractor {
   Eigen::Vector3f up_ = Eigen::Vector3f::UnitZ();
   // Scratch of match_nearby (grey values of the enlarged window, -1 = outside).
   mutable std::array<std::int16_t, (kPatternWidth + 2 * kMaxShift) * (kPatternHeight + 2 * kMaxShift)> window_{};
+  // Scratch of match_nearby: the reference samples that take part (window offset at zero shift, grey level).
+  mutable std::array<int, kPatternSamples> ref_offset_{};
+  mutable std::array<std::uint8_t, kPatternSamples> ref_grey_{};
 };
 
 }  // namespace safetyd::vision
