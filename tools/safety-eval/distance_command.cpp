@@ -10,6 +10,9 @@
 //                                       instance the chain did not associate with that person, the smallest lower
 //                                       bound of all the chain's persons in that frame is used (what the monitor
 //                                       acts on), so a missed person shows up here as a large overestimate
+//   max_overestimate_near_m             the same over instances closer than 0.5 m (not scored otherwise), with
+//                                       near_instances and near_overestimates_over_0_15_m (instances whose lower
+//                                       bound exceeds the truth by more than issue 4's 0.15 m)
 //   unmatched_share                     located instances that only one camera saw (one-camera bound)
 //   located_share                       instances with >= 200 visible pixels in some camera, after the warm-up,
 //                                       that the chain associated with the person
@@ -77,11 +80,20 @@ using Clock = std::chrono::steady_clock;
 
 // kNearestPointUnseen: a kNearestPoint instance whose true nearest body point lies outside both cameras' fields of
 // view (e.g. a foot below their horizon): no camera can measure that point, only the body's visible part.
-enum Cause : std::size_t { kNoTrack, kOneCamera, kWrongMatch, kHeldPixel, kTriangulation, kNearestPoint, kNoPoint,
-                           kNearestPointUnseen, kCauses };
-constexpr std::array<const char*, kCauses> kCauseName{"no_track",      "one_camera",    "wrong_match", "held_pixel",
-                                                      "triangulation", "nearest_point", "no_point",
-                                                      "nearest_point_unseen"};
+enum Cause : std::size_t {
+  kNoTrack,
+  kOneCamera,
+  kWrongMatch,
+  kHeldPixel,
+  kTriangulation,
+  kNearestPoint,
+  kNoPoint,
+  kNearestPointUnseen,
+  kCauses
+};
+constexpr std::array<const char*, kCauses> kCauseName{"no_track",   "one_camera",          "wrong_match",
+                                                      "held_pixel", "triangulation",       "nearest_point",
+                                                      "no_point",   "nearest_point_unseen"};
 
 // The true person (1-based, 0 none) at or within search_px of px in one camera.
 int person_at(const sim::RenderedCamera& cam, const Eigen::Vector2d& px, int search_px = 4) {
@@ -139,6 +151,9 @@ int run_distance(const DistanceOptions& o) {
   double max_over = -std::numeric_limits<double>::infinity();
   double max_over_truth = 0.0;
   std::int64_t max_over_frame = -1;
+  double max_over_near = -std::numeric_limits<double>::infinity();
+  std::int64_t max_over_near_frame = -1;
+  std::uint64_t near_instances = 0, near_over = 0;
   std::string first_error;
   TimingStats times;
   std::array<std::vector<double>, kCauses> cause_err;
@@ -160,9 +175,9 @@ int run_distance(const DistanceOptions& o) {
     if (o.trace) {
       std::fprintf(stderr, "f %lld truth", static_cast<long long>(f));
       for (const auto& tp : truth.people)
-        std::fprintf(stderr, " [d %.3f pos %.2f %.2f vis %d %d near %.2f %.2f %.2f]", tp.min_distance_m, tp.position_m.x(),
-                     tp.position_m.y(), tp.visible_pixels[0], tp.visible_pixels[1], tp.nearest_point_m.x(),
-                     tp.nearest_point_m.y(), tp.nearest_point_m.z());
+        std::fprintf(stderr, " [d %.3f pos %.2f %.2f vis %d %d near %.2f %.2f %.2f]", tp.min_distance_m,
+                     tp.position_m.x(), tp.position_m.y(), tp.visible_pixels[0], tp.visible_pixels[1],
+                     tp.nearest_point_m.x(), tp.nearest_point_m.y(), tp.nearest_point_m.z());
       int miss[2] = {0, 0}, rob[2] = {0, 0};
       for (std::size_t c = 0; c < 2; ++c)
         for (int y = 0; y < out[c].labels.rows; ++y)
@@ -177,14 +192,16 @@ int run_distance(const DistanceOptions& o) {
       std::fprintf(stderr, " | valid %d robot px %d %d unmasked %d %d\n", res.evidence_valid ? 1 : 0, rob[0], rob[1],
                    miss[0], miss[1]);
       for (const auto& p : res.persons)
-        std::fprintf(stderr, "    id %d cams %d tr %d %d px (%.1f %.1f) (%.1f %.1f) lo %.3f nom %.3f hi %.3f amb %d "
-                     "part %d pp %.2f %.2f %.2f lab %d %d tp %d src %s h %.2f X %.2f %.2f %.2f\n", p.input.track_id, p.input.cameras, p.track[0], p.track[1],
-                     p.px[0].x(), p.px[0].y(), p.px[1].x(), p.px[1].y(), p.distance.lower_m, p.distance.nominal_m,
-                     p.distance.upper_m, p.ambiguous ? 1 : 0, static_cast<int>(p.distance.nearest_part),
-                     p.distance.person_point.x(), p.distance.person_point.y(), p.distance.person_point.z(),
-                     out[0].labels(static_cast<int>(p.px[0].y()), static_cast<int>(p.px[0].x())),
-                     out[1].labels(static_cast<int>(p.px[1].y()), static_cast<int>(p.px[1].x())), true_person_of(p, out),
-                     safety::to_string(p.nominal_source), p.nominal_height_m, p.point.x(), p.point.y(), p.point.z());
+        std::fprintf(
+            stderr,
+            "    id %d cams %d tr %d %d px (%.1f %.1f) (%.1f %.1f) lo %.3f nom %.3f hi %.3f amb %d "
+            "part %d pp %.2f %.2f %.2f lab %d %d tp %d src %s h %.2f X %.2f %.2f %.2f\n",
+            p.input.track_id, p.input.cameras, p.track[0], p.track[1], p.px[0].x(), p.px[0].y(), p.px[1].x(),
+            p.px[1].y(), p.distance.lower_m, p.distance.nominal_m, p.distance.upper_m, p.ambiguous ? 1 : 0,
+            static_cast<int>(p.distance.nearest_part), p.distance.person_point.x(), p.distance.person_point.y(),
+            p.distance.person_point.z(), out[0].labels(static_cast<int>(p.px[0].y()), static_cast<int>(p.px[0].x())),
+            out[1].labels(static_cast<int>(p.px[1].y()), static_cast<int>(p.px[1].x())), true_person_of(p, out),
+            safety::to_string(p.nominal_source), p.nominal_height_m, p.point.x(), p.point.y(), p.point.z());
     }
     if (f == o.dump_frame) {
       for (std::size_t c = 0; c < 2; ++c) {
@@ -192,7 +209,9 @@ int run_distance(const DistanceOptions& o) {
         img.setTo(cv::Scalar(0, 0, 255), chain->perception(c).foreground() == 255);
         img.setTo(cv::Scalar(0, 255, 0), chain->robot_mask(c));
         for (const auto& p : res.persons)
-          if (p.track[c] >= 0) cv::circle(img, cv::Point(static_cast<int>(p.px[c].x()), static_cast<int>(p.px[c].y())), 6, cv::Scalar(255, 0, 255), 2);
+          if (p.track[c] >= 0)
+            cv::circle(img, cv::Point(static_cast<int>(p.px[c].x()), static_cast<int>(p.px[c].y())), 6,
+                       cv::Scalar(255, 0, 255), 2);
         cv::imwrite("/tmp/chain_dump_" + std::to_string(c) + ".png", img);
         cv::imwrite("/tmp/chain_raw_" + std::to_string(c) + ".png", out[c].image);
         // The masks the chain decided on: raw foreground, and the final mask (255 person, 128 robot).
@@ -217,15 +236,29 @@ int run_distance(const DistanceOptions& o) {
         ++visible;
         if (best != nullptr) ++visible_located;
       }
+      if (d < 0.5) {
+        // Closer than the scored range: not scored for accuracy, but the dangerous side counts most here.
+        const double lower = best != nullptr ? best->distance.lower_m : any_lower;
+        ++near_instances;
+        if (std::isfinite(lower) && lower - d > max_over_near) {
+          max_over_near = lower - d;
+          max_over_near_frame = f;
+        }
+        if (std::isfinite(lower) && lower - d > 0.15) ++near_over;
+      }
       if (!(d >= 0.5 && d <= 5.0)) continue;
       ++instances;
       std::size_t cause = kNoTrack;
       if (best != nullptr) {
         const int pk = static_cast<int>(k + 1);
-        if (best->input.cameras < 2) cause = kOneCamera;
-        else if (person_at(out[0], best->px[0]) != pk || person_at(out[1], best->px[1]) != pk) cause = kWrongMatch;
-        else if (best->held[0] || best->held[1]) cause = kHeldPixel;
-        else if (!best->triangulated) cause = kNoPoint;
+        if (best->input.cameras < 2)
+          cause = kOneCamera;
+        else if (person_at(out[0], best->px[0]) != pk || person_at(out[1], best->px[1]) != pk)
+          cause = kWrongMatch;
+        else if (best->held[0] || best->held[1])
+          cause = kHeldPixel;
+        else if (!best->triangulated)
+          cause = kNoPoint;
         else {
           const Eigen::Vector3d& X = best->point;
           const bool on_body = (X.head<2>() - tp.position_m.head<2>()).norm() <= 0.35 && X.z() >= -0.05 && X.z() <= 2.0;
@@ -233,7 +266,9 @@ int run_distance(const DistanceOptions& o) {
           if (cause == kNearestPoint) {
             bool seen = false;
             for (std::size_t c = 0; c < 2 && !seen; ++c)
-              seen = sim.rig().cameras[c].model.project(truth.T_robot_camera_true[c].inverse() * tp.nearest_point_m)
+              seen = sim.rig()
+                         .cameras[c]
+                         .model.project(truth.T_robot_camera_true[c].inverse() * tp.nearest_point_m)
                          .has_value();
             if (!seen) cause = kNearestPointUnseen;
           }
@@ -292,6 +327,9 @@ int run_distance(const DistanceOptions& o) {
     j.field("stereo_within_target_share", share(within_stereo, abs_err_stereo.size()));
     j.field("max_overestimate_m", std::isfinite(max_over) ? max_over : 0.0);
     j.field("max_overestimate_truth_m", max_over_truth).field("max_overestimate_frame", max_over_frame);
+    j.field("near_instances", near_instances);
+    j.field("max_overestimate_near_m", std::isfinite(max_over_near) ? max_over_near : 0.0);
+    j.field("max_overestimate_near_frame", max_over_near_frame).field("near_overestimates_over_0_15_m", near_over);
     j.field("unmatched_share", share(single, located));
     j.field("visible_instances", visible).field("located_share", share(visible_located, visible));
     j.field("evidence_invalid_frames", evidence_invalid);
@@ -321,16 +359,17 @@ int run_distance(const DistanceOptions& o) {
                 static_cast<unsigned long long>(located));
     std::printf("  |nominal-truth| p50 %.3f m p95 %.3f m, rel p95 %.3f, within max(0.10 m, 5%%) %.4f\n",
                 quantile(abs_err, 0.5), quantile(abs_err, 0.95), quantile(rel_err, 0.95), within_share);
-    std::printf("  stereo only: |nominal-truth| p95 %.3f m, within target %.4f of %zu\n", quantile(abs_err_stereo, 0.95),
-                share(within_stereo, abs_err_stereo.size()), abs_err_stereo.size());
+    std::printf("  stereo only: |nominal-truth| p95 %.3f m, within target %.4f of %zu\n",
+                quantile(abs_err_stereo, 0.95), share(within_stereo, abs_err_stereo.size()), abs_err_stereo.size());
     std::printf("  max overestimate (lower bound - truth) %.3f m (truth %.3f m, frame %lld), unmatched %.4f\n",
                 std::isfinite(max_over) ? max_over : 0.0, max_over_truth, static_cast<long long>(max_over_frame),
                 share(single, located));
-    std::printf("  located %.4f of %llu visible instances, evidence invalid in %llu frames, %.2f ms/pair median "
-                "%.2f p99, errors %llu\n",
-                share(visible_located, visible), static_cast<unsigned long long>(visible),
-                static_cast<unsigned long long>(evidence_invalid), times.median(), times.p99(),
-                static_cast<unsigned long long>(errors));
+    std::printf(
+        "  located %.4f of %llu visible instances, evidence invalid in %llu frames, %.2f ms/pair median "
+        "%.2f p99, errors %llu\n",
+        share(visible_located, visible), static_cast<unsigned long long>(visible),
+        static_cast<unsigned long long>(evidence_invalid), times.median(), times.p99(),
+        static_cast<unsigned long long>(errors));
     std::printf("  outside target by cause (share of %llu instances):", static_cast<unsigned long long>(instances));
     for (std::size_t c = 0; c < kCauses; ++c)
       std::printf(" %s %.3f", kCauseName[c], share(cause_err[c].size(), instances));
@@ -357,7 +396,8 @@ void register_distance(CLI::App& app, int& exit_code) {
   cmd->add_flag("--nominal-prior", opts->nominal_prior,
                 "one-camera nominal of never-fixed tracks from the anthropometric prior height (off in the product)");
   add_second_mode_option(cmd, opts->second_mode);
-  cmd->add_flag("--carve", opts->carve, "cut one-camera regions by the other camera's negative evidence (off in the product)");
+  cmd->add_flag("--carve", opts->carve,
+                "cut one-camera regions by the other camera's negative evidence (off in the product)");
   cmd->callback([opts, &exit_code] { exit_code = run_distance(*opts); });
 }
 
