@@ -25,6 +25,13 @@ constexpr std::size_t kMaxColumns = 16;
 constexpr std::size_t kMaxStereoColumns = 48;
 constexpr double kExtremeBandPx = 1.5;
 
+// Whether some point of region r (axis near-far, radius_at along it) lies at heights [z_min, z_max]: its lowest
+// point is not above z_max and its highest not below z_min (both are linear along the axis: ends suffice).
+bool reaches_heights(const vision::PositionInterval& r, double z_min, double z_max) noexcept {
+  const double rn = vision::radius_at(r, 0.0), rf = vision::radius_at(r, 1.0);
+  return std::min(r.near.z() - rn, r.far.z() - rf) <= z_max && std::max(r.near.z() + rn, r.far.z() + rf) >= z_min;
+}
+
 bool finite(const Eigen::Vector3d& v) { return v.allFinite(); }
 
 }  // namespace
@@ -35,8 +42,8 @@ bool ChainConfig::valid() const noexcept {
   if (!(pixel_noise.bound_px > 0.0) || !(pixel_noise.sigma_px > 0.0) || !std::isfinite(pixel_noise.bound_px) ||
       !std::isfinite(pixel_noise.sigma_px))
     return false;
-  if (!(workspace.z_max_m > workspace.z_min_m) || !(workspace.max_range_m > 0.0) ||
-      !std::isfinite(workspace.z_max_m) || !std::isfinite(workspace.z_min_m) || !std::isfinite(workspace.max_range_m))
+  if (!(workspace.z_max_m > workspace.z_min_m) || !(workspace.max_range_m > 0.0) || !std::isfinite(workspace.z_max_m) ||
+      !std::isfinite(workspace.z_min_m) || !std::isfinite(workspace.max_range_m))
     return false;
   if (!(body_radius_m >= 0.0) || !(body_nominal_radius_m >= 0.0) || body_nominal_radius_m > body_radius_m ||
       !std::isfinite(body_radius_m))
@@ -53,24 +60,36 @@ bool ChainConfig::valid() const noexcept {
 
 const char* to_string(NominalSource s) noexcept {
   switch (s) {
-    case NominalSource::kStereo: return "stereo";
-    case NominalSource::kFixedHeight: return "fixed_height";
-    case NominalSource::kLastFix: return "last_fix";
-    case NominalSource::kPrior: return "prior";
-    case NominalSource::kNearEnd: return "near_end";
+    case NominalSource::kStereo:
+      return "stereo";
+    case NominalSource::kFixedHeight:
+      return "fixed_height";
+    case NominalSource::kLastFix:
+      return "last_fix";
+    case NominalSource::kPrior:
+      return "prior";
+    case NominalSource::kNearEnd:
+      return "near_end";
   }
   return "unknown";
 }
 
 const char* to_string(ChainErrc e) noexcept {
   switch (e) {
-    case ChainErrc::kBadConfig: return "bad chain configuration";
-    case ChainErrc::kBadCalibration: return "bad camera calibration (or the robot inside a camera)";
-    case ChainErrc::kBadFrame: return "bad frame (size or type)";
-    case ChainErrc::kBadJoints: return "joint angles not finite or implausible";
-    case ChainErrc::kTimeNotIncreasing: return "frame times not increasing";
-    case ChainErrc::kPerception: return "perception error";
-    case ChainErrc::kTooManyPersons: return "too many persons";
+    case ChainErrc::kBadConfig:
+      return "bad chain configuration";
+    case ChainErrc::kBadCalibration:
+      return "bad camera calibration (or the robot inside a camera)";
+    case ChainErrc::kBadFrame:
+      return "bad frame (size or type)";
+    case ChainErrc::kBadJoints:
+      return "joint angles not finite or implausible";
+    case ChainErrc::kTimeNotIncreasing:
+      return "frame times not increasing";
+    case ChainErrc::kPerception:
+      return "perception error";
+    case ChainErrc::kTooManyPersons:
+      return "too many persons";
   }
   return "unknown chain error";
 }
@@ -225,7 +244,8 @@ bool PersonChain::scan_extreme(std::size_t c, const cv::Rect& box, Eigen::Vector
 // closest to the axis, if within the limb reach); the nearest such point to the robot is the body's nearest
 // point. Catches arms and legs toward the robot that the head top's column misses. No value when the blob has no
 // usable pixel (held tracks: no blob this frame).
-std::optional<double> PersonChain::nearest_body_distance(std::size_t c, std::size_t k, const Eigen::Vector3d& X) const noexcept {
+std::optional<double> PersonChain::nearest_body_distance(std::size_t c, std::size_t k,
+                                                         const Eigen::Vector3d& X) const noexcept {
   const auto& tracks = perception_[c].tracks();
   const auto& blobs = perception_[c].blobs();
   const std::size_t ti = candidate_track_[c][k];
@@ -283,8 +303,10 @@ PersonChain::TrackMemory* PersonChain::memory_for(std::size_t c, std::uint32_t i
 void PersonChain::build_candidates(std::size_t c) noexcept {
   auto& cands = candidates_[c];
   auto& tracks_of = candidate_track_[c];
+  auto& at_robot_of = candidate_at_robot_[c];
   cands.clear();
   tracks_of.clear();
+  at_robot_of.clear();
   for (auto& m : memory_[c]) m.alive = false;
   const auto& tracks = perception_[c].tracks();
   const auto& blobs = perception_[c].blobs();
@@ -318,8 +340,9 @@ void PersonChain::build_candidates(std::size_t c) noexcept {
     }
     if (!have) {
       // No pixel of it yet: the point of its box nearest the image centre (lower incidence than any of its pixels).
-      px = Eigen::Vector2d(std::clamp(kp.cx, static_cast<double>(tr.box.x), static_cast<double>(tr.box.x + tr.box.width - 1)),
-                           std::clamp(kp.cy, static_cast<double>(tr.box.y), static_cast<double>(tr.box.y + tr.box.height - 1)));
+      px = Eigen::Vector2d(
+          std::clamp(kp.cx, static_cast<double>(tr.box.x), static_cast<double>(tr.box.x + tr.box.width - 1)),
+          std::clamp(kp.cy, static_cast<double>(tr.box.y), static_cast<double>(tr.box.y + tr.box.height - 1)));
       cand.noise.bound_px *= cfg_.coast_bound_factor;
       cand.noise.sigma_px *= cfg_.coast_bound_factor;
     }
@@ -341,11 +364,14 @@ void PersonChain::build_candidates(std::size_t c) noexcept {
       cand.features[k++] = static_cast<float>(static_cast<double>(f.brightness) / tp.sigma_brightness);
       cand.features[k++] = static_cast<float>(static_cast<double>(f.chroma_r) / tp.sigma_chroma);
       cand.features[k++] = static_cast<float>(static_cast<double>(f.chroma_g) / tp.sigma_chroma);
-      cand.features[k++] = static_cast<float>(std::log(static_cast<double>(std::max(f.width, 1e-4f))) / tp.sigma_log_size);
-      cand.features[k++] = static_cast<float>(std::log(static_cast<double>(std::max(f.height, 1e-4f))) / tp.sigma_log_size);
+      cand.features[k++] =
+          static_cast<float>(std::log(static_cast<double>(std::max(f.width, 1e-4f))) / tp.sigma_log_size);
+      cand.features[k++] =
+          static_cast<float>(std::log(static_cast<double>(std::max(f.height, 1e-4f))) / tp.sigma_log_size);
     }
     cand.feature_count = k;
-    if (!cands.push_back(cand) || !tracks_of.push_back(static_cast<std::uint8_t>(i))) {
+    if (!cands.push_back(cand) || !tracks_of.push_back(static_cast<std::uint8_t>(i)) ||
+        !at_robot_of.push_back(at_robot(c, cand.px) ? 1 : 0)) {
       overflow_ = true;
       break;
     }
@@ -354,15 +380,30 @@ void PersonChain::build_candidates(std::size_t c) noexcept {
     if (m.used && !m.alive) m = TrackMemory{};
 }
 
+// Whether a robot-mask pixel lies within the pixel bound (plus the extreme's averaging band) of px: the blob's
+// top may then end where the arm starts to hide the person, not at their head.
+bool PersonChain::at_robot(std::size_t c, const Eigen::Vector2d& px) const noexcept {
+  const cv::Mat1b& m = masks_[c];
+  if (!cfg_.use_robot_mask || m.empty()) return false;
+  const int r = static_cast<int>(std::ceil(cfg_.pixel_noise.bound_px + kExtremeBandPx)) + 1;
+  const int cx = static_cast<int>(std::lround(px.x())), cy = static_cast<int>(std::lround(px.y()));
+  for (int y = std::max(0, cy - r); y <= std::min(m.rows - 1, cy + r); ++y) {
+    const std::uint8_t* row = m.ptr<std::uint8_t>(y);
+    for (int x = std::max(0, cx - r); x <= std::min(m.cols - 1, cx + r); ++x)
+      if (row[x] != 0) return true;
+  }
+  return false;
+}
+
 // Regions covering a body whose located point lies in `r` (a capsule near-far, radius): vertical columns from the
 // floor up to the stretch, radius grown by the body radius. A long stretch (one-camera ray) is cut into pieces of
 // at most kColumnStep horizontally, each covered by one column whose radius also covers half its piece, so every
 // point below any point of the stretch lies inside a column (conservative; capsule regions cannot hold a plane).
-void PersonChain::column_regions(const vision::PositionInterval& r, double body_radius, std::size_t max_columns) noexcept {
+void PersonChain::column_regions(const vision::PositionInterval& r, double body_radius,
+                                 std::size_t max_columns) noexcept {
   const Eigen::Vector3d d = r.far - r.near;
   const double lh = d.head<2>().norm();
-  const std::size_t n =
-      std::clamp<std::size_t>(static_cast<std::size_t>(std::ceil(lh / kColumnStep)), 1, max_columns);
+  const std::size_t n = std::clamp<std::size_t>(static_cast<std::size_t>(std::ceil(lh / kColumnStep)), 1, max_columns);
   const double half = 0.5 * d.norm() / static_cast<double>(n);
   const double z0 = cfg_.workspace.z_min_m;
   for (std::size_t k = 0; k < n; ++k) {
@@ -433,10 +474,13 @@ bool PersonChain::single_regions(std::size_t c, std::size_t k, MonoTime t, bool&
   // without a stereo fix may be a fragment (a hand, a leg, half a body behind the arm) whose top is lower, so its
   // stretch goes down to the floor: nearer, never farther than the truth could be.
   if (mem == nullptr || !mem->has_prior) top = cfg_.workspace;
+  // Nor is it a head where the arm may hide what is above it (a person reaching past or standing behind the arm).
+  if (candidate_at_robot_[c][k] != 0) top = cfg_.workspace;
   auto ray = vision::single_camera_interval(rig_.cameras[c], static_cast<int>(c), cand.px, cand.noise, top);
   // A ray that never rises to min_top_height (an object's top below the cameras' horizon: not a standing person,
   // or one lying down) gets the whole workspace down to the floor: still bounded, never dropped.
-  if (!ray) ray = vision::single_camera_interval(rig_.cameras[c], static_cast<int>(c), cand.px, cand.noise, cfg_.workspace);
+  if (!ray)
+    ray = vision::single_camera_interval(rig_.cameras[c], static_cast<int>(c), cand.px, cand.noise, cfg_.workspace);
   if (!ray) return false;
   vision::PositionInterval region = *ray;
   have_single_nominal_ = false;
@@ -549,9 +593,8 @@ void PersonChain::remember_prior(std::size_t c, int id, const vision::PositionIn
 }
 
 bool PersonChain::emit_person(const std::array<std::int32_t, 2>& track, const std::array<int, 2>& px_index,
-                              std::uint8_t cameras, bool ambiguous,
-                              const DistanceInterval* nominal_override, const Eigen::Vector3d* point,
-                              NominalSource source, double nominal_height) noexcept {
+                              std::uint8_t cameras, bool ambiguous, const DistanceInterval* nominal_override,
+                              const Eigen::Vector3d* point, NominalSource source, double nominal_height) noexcept {
   PersonEstimate est;
   est.track = track;
   est.ambiguous = ambiguous;
@@ -665,8 +708,7 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
     if (step->background.global_change && !step->background.returned_to_previous) {
       rebuild_active_[c] = true;
       rebuild_since_[c] = times[c];
-    } else if (step->background.phase == vision::BackgroundPhase::kDetecting ||
-               step->background.returned_to_previous) {
+    } else if (step->background.phase == vision::BackgroundPhase::kDetecting || step->background.returned_to_previous) {
       rebuild_active_[c] = false;
     }
     if (rebuild_active_[c]) {
@@ -681,9 +723,10 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
   have_prev_pose_ = true;
 
   const RobotRange range(pose_);
-  auto mr = vision::match_stereo(rig_, std::span<const vision::MatchCandidate>(candidates_[0].begin(), candidates_[0].size()),
-                                 std::span<const vision::MatchCandidate>(candidates_[1].begin(), candidates_[1].size()),
-                                 cfg_.match, range, match_);
+  auto mr =
+      vision::match_stereo(rig_, std::span<const vision::MatchCandidate>(candidates_[0].begin(), candidates_[0].size()),
+                           std::span<const vision::MatchCandidate>(candidates_[1].begin(), candidates_[1].size()),
+                           cfg_.match, range, match_);
   if (!mr) {
     clear_result();
     return unexpected(ChainErrc::kTooManyPersons);
@@ -709,8 +752,17 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
         // The located point is a body point: never above the workspace's top (the far end of a long-range region
         // otherwise runs metres up into the air, with the width it has there).
         vision::PositionInterval located = sp->region;
+        // A region with no point at a person's heights is not one body point seen twice: a wrong pair.
+        const bool implausible = !reaches_heights(located, cfg_.workspace.z_min_m, cfg_.workspace.z_max_m);
         (void)vision::clip_to_heights(located, cfg_.workspace.z_min_m, cfg_.workspace.z_max_m);
         column_regions(located, cfg_.body_radius_m, kMaxStereoColumns);
+        // Where the arm may hide the top in either camera, the two top pixels can be different body points (the
+        // arm cuts the person at different heights in the two views): their rays meet somewhere, often far
+        // behind the person, and the pair's region is no bound (session 15: a person 0.3 m from the arm, the
+        // pair's lower bound 1.7 m). Both cameras' one-camera bounds join it; such a pair teaches no prior and
+        // no height.
+        const bool unsure =
+            implausible || candidate_at_robot_[0][m.index0] != 0 || candidate_at_robot_[1][m.index1] != 0;
         // A pixel carried from an earlier frame (held, merged or coasting track) is the old extreme moved by that
         // camera's box shift; the two cameras' shifts disagree, so the pair's point is poor (its region, with the
         // widened pixel bound, stays the bound). The nominal then comes from the track's last stereo point of
@@ -723,7 +775,11 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
         // held pixel on the arm paired with the live track gave a lower bound 0.43 m above the truth). The measured
         // camera's one-camera bound is added, so the lower bound never rests on the carried pixel alone. (Both
         // carried: a person standing still in both views keeps the pair's estimate.)
-        if (held0 != held1) {
+        if (unsure) {
+          bool clamped = false;
+          (void)single_regions(0, m.index0, t, clamped);
+          (void)single_regions(1, m.index1, t, clamped);
+        } else if (held0 != held1) {
           bool clamped = false;
           (void)single_regions(held0 ? 1 : 0, held0 ? m.index1 : m.index0, t, clamped);
         }
@@ -741,8 +797,8 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
         }
         // Nominal: the body axis through the point, minus a typical body radius.
         vision::PositionInterval axis = sp->region;
-        axis.near = Eigen::Vector3d(nominal_point.x(), nominal_point.y(),
-                                    std::min(cfg_.workspace.z_min_m, nominal_point.z()));
+        axis.near =
+            Eigen::Vector3d(nominal_point.x(), nominal_point.y(), std::min(cfg_.workspace.z_min_m, nominal_point.z()));
         axis.far = nominal_point;
         axis.nominal = nominal_point;
         axis.radius = cfg_.body_nominal_radius_m;
@@ -759,7 +815,7 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
             have_nominal = true;
           }
         }
-        if (!held) {
+        if (!held && !unsure) {
           remember_prior(0, a.id, located, t);
           remember_prior(1, b.id, located, t);
           // The top pixel's height, for the one-camera nominal: only from an unambiguous pair whose point is at a
@@ -796,8 +852,10 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
     if (!emit_person({a.id, b.id}, {m.index0, m.index1}, 2, m.ambiguous, have_nominal ? &nominal : nullptr,
                      stereo_ok ? &stereo_point : nullptr, source, nominal_height))
       break;
-    if (stereo_ok) ++result_.stereo_matched;
-    else ++result_.single_camera;
+    if (stereo_ok)
+      ++result_.stereo_matched;
+    else
+      ++result_.single_camera;
   }
   for (std::size_t c = 0; c < 2; ++c) {
     const auto& unmatched = c == 0 ? match_.unmatched0 : match_.unmatched1;
@@ -807,10 +865,10 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
       bool clamped = false;
       if (!single_regions(c, k, t, clamped)) regions_.clear();
       const int id = candidates_[c][k].id;
-      const std::array<std::int32_t, 2> track = c == 0 ? std::array<std::int32_t, 2>{id, -1}
-                                                       : std::array<std::int32_t, 2>{-1, id};
-      const std::array<int, 2> pxi = c == 0 ? std::array<int, 2>{static_cast<int>(k), -1}
-                                            : std::array<int, 2>{-1, static_cast<int>(k)};
+      const std::array<std::int32_t, 2> track =
+          c == 0 ? std::array<std::int32_t, 2>{id, -1} : std::array<std::int32_t, 2>{-1, id};
+      const std::array<int, 2> pxi =
+          c == 0 ? std::array<int, 2>{static_cast<int>(k), -1} : std::array<int, 2>{-1, static_cast<int>(k)};
       if (!emit_person(track, pxi, 1, false, have_single_nominal_ ? &single_nominal_ : nullptr, nullptr,
                        single_nominal_source_, single_nominal_height_))
         break;
@@ -818,8 +876,8 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
     }
   }
   result_.persons_overflow = result_.persons_overflow || overflow_;
-  result_.evidence_valid = result_.processed_ok[0] && result_.processed_ok[1] && detection_valid && !unlocated_ &&
-                           !result_.persons_overflow;
+  result_.evidence_valid =
+      result_.processed_ok[0] && result_.processed_ok[1] && detection_valid && !unlocated_ && !result_.persons_overflow;
   return {};
 }
 

@@ -39,11 +39,11 @@ struct ChainConfig {
   vision::PerceptionParams perception;  // both cameras
   vision::MatchParams match;
   vision::WorkspaceLimits workspace;
-  vision::PixelNoise pixel_noise;       // detection + calibration error bound of a body point
+  vision::PixelNoise pixel_noise;  // detection + calibration error bound of a body point
   RobotGeometry robot;
   RobotMaskParams robot_mask;
   vision::ImageHealthParams health;
-  double max_person_speed_mps = 2.0;    // ISO 13855 K: growth of a track's prior region per second
+  double max_person_speed_mps = 2.0;  // ISO 13855 K: growth of a track's prior region per second
   bool use_robot_mask = true;
   // Also mask the arm at the previous pair's pose (the background the arm uncovered since the last frame changes
   // too). Costs a second render per camera; a person right next to the arm has more of its blob inside the mask.
@@ -87,12 +87,12 @@ struct ChainConfig {
 
 enum class ChainErrc : std::uint8_t {
   kBadConfig,
-  kBadCalibration,    // a camera model that fails validation, or the robot inside a camera
-  kBadFrame,          // wrong size or type (the frame is refused, nothing is learnt from it)
-  kBadJoints,         // joint angles not finite or outside the plausibility limits
+  kBadCalibration,  // a camera model that fails validation, or the robot inside a camera
+  kBadFrame,        // wrong size or type (the frame is refused, nothing is learnt from it)
+  kBadJoints,       // joint angles not finite or outside the plausibility limits
   kTimeNotIncreasing,
-  kPerception,        // a PerceptionError (see perception_error())
-  kTooManyPersons,    // more people than kMaxPersons / kMaxStereoCandidates
+  kPerception,      // a PerceptionError (see perception_error())
+  kTooManyPersons,  // more people than kMaxPersons / kMaxStereoCandidates
 };
 [[nodiscard]] const char* to_string(ChainErrc e) noexcept;
 
@@ -118,7 +118,7 @@ struct PersonEstimate {
   bool triangulated = false;               // a stereo point was found (point is valid)
   Eigen::Vector3d point{0, 0, 0};          // the triangulated body point, robot frame
   NominalSource nominal_source = NominalSource::kNearEnd;
-  double nominal_height_m = 0.0;           // kFixedHeight / kPrior: the height the ray was taken at
+  double nominal_height_m = 0.0;  // kFixedHeight / kPrior: the height the ray was taken at
 };
 
 struct ChainResult {
@@ -193,9 +193,9 @@ class PersonChain {
     std::uint8_t height_n = 0;
     std::uint8_t height_next = 0;
   };
-  // A stereo region's 48 columns plus one camera's one-camera region of 2 carved pieces x 16 columns (a pair with
-  // one carried pixel), or two one-camera regions of 2 x 16.
-  static constexpr std::size_t kMaxRegions = 96;
+  // A stereo region's 48 columns plus both cameras' one-camera regions of 2 carved pieces x 16 columns each (a pair
+  // whose top may be hidden by the arm), which covers one camera's (a pair with one carried pixel).
+  static constexpr std::size_t kMaxRegions = 48 + 2 * 2 * 16;
 
   void clear_result() noexcept;
   [[nodiscard]] bool scan_extreme(std::size_t c, const cv::Rect& box, Eigen::Vector2d& out) const noexcept;
@@ -212,15 +212,19 @@ class PersonChain {
   DistanceInterval single_nominal_{};
   NominalSource single_nominal_source_ = NominalSource::kNearEnd;
   double single_nominal_height_ = 0.0;
+  [[nodiscard]] bool at_robot(std::size_t c, const Eigen::Vector2d& px) const noexcept;
   void remember_height(std::size_t c, int id, double z) noexcept;
   void remember_prior(std::size_t c, int id, const vision::PositionInterval& region, MonoTime t) noexcept;
-  bool emit_person(const std::array<std::int32_t, 2>& track, const std::array<int, 2>& px_index, std::uint8_t cameras, bool ambiguous,
-                   const DistanceInterval* nominal_override, const Eigen::Vector3d* point, NominalSource source,
-                   double nominal_height) noexcept;
+  bool emit_person(const std::array<std::int32_t, 2>& track, const std::array<int, 2>& px_index, std::uint8_t cameras,
+                   bool ambiguous, const DistanceInterval* nominal_override, const Eigen::Vector3d* point,
+                   NominalSource source, double nominal_height) noexcept;
 
   std::array<std::array<TrackMemory, vision::Tracker::kMaxTracks>, 2> memory_{};
   std::array<FixedVector<vision::MatchCandidate, vision::kMaxStereoCandidates>, 2> candidates_{};
   std::array<FixedVector<std::uint8_t, vision::kMaxStereoCandidates>, 2> candidate_track_{};
+  // Per candidate: 1 when its pixel lies at the robot mask, so the arm may hide the body part above it (the top
+  // pixel is then not necessarily the same body point in both cameras, nor a head).
+  std::array<FixedVector<std::uint8_t, vision::kMaxStereoCandidates>, 2> candidate_at_robot_{};
   vision::MatchResult match_{};
   FixedVector<vision::PositionInterval, kMaxRegions> regions_{};
   bool overflow_ = false;

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <string>
 
@@ -98,6 +99,59 @@ TEST(PersonChainScenario, PersonPresentFromTheFirstFrameIsFoundWithTheReference)
     EXPECT_LE(best->distance.lower_m, truth.people[0].min_distance_m + 0.15) << "frame " << f;
   }
   EXPECT_GE(located, static_cast<int>(std::ceil(0.99 * frames))) << located << " of " << frames;
+}
+
+// A person who stands 0.3 m from the arm, partly behind its lower links in both cameras (tests/chain/data/
+// chain_at_arm.toml): each camera's blob ends where the arm starts, the two top pixels are different body points and
+// their rays meet far behind the person. The pair's region is then no bound; the chain adds both cameras' one-camera
+// bounds (session 15: before, the lower bound was up to 1.49 m above the truth for 26 frames). Checked while the
+// person stands (the truth moves < 5 mm between frames): running, a stride puts the front foot 0.6 m ahead of the
+// body, below the cameras' horizon and beyond the body radius, which is C's share of ISO 13855, not this bound's.
+TEST(PersonChainScenario, APersonPartlyBehindTheArmKeepsALowerBoundAtTheTruth) {
+  const std::string file = std::string(SAFETYD_SOURCE_DIR) + "/tests/chain/data/chain_at_arm.toml";
+  auto spec = config::load_scenario(file);
+  ASSERT_TRUE(spec) << spec.error().to_string();
+  auto simr = sim::Simulator::create(*spec);
+  ASSERT_TRUE(simr);
+  sim::Simulator& sim = *simr;
+  const ChainConfig cfg = eval::chain_config_for(*spec);
+  auto chainr = PersonChain::create(sim.rig(), cfg);
+  ASSERT_TRUE(chainr);
+  auto chain = std::make_unique<PersonChain>(std::move(chainr).value());
+  auto ref = eval::record_sim_reference(*spec, cfg, 60);  // as safety-eval distance records it
+  ASSERT_TRUE(ref) << ref.error();
+  ASSERT_TRUE(eval::apply_reference(*chain, *ref));
+  std::array<sim::RenderedCamera, 2> out;
+  sim::FrameTruth truth;
+  sim.allocate(out, truth);
+  Eigen::Vector3d last(0, 0, 0);
+  bool have_last = false;
+  int standing = 0, located = 0;
+  double worst = -1.0;
+  for (std::int64_t f = 0; f < sim.frame_count(); ++f) {
+    sim.render(f, out, truth);
+    ASSERT_TRUE(chain->process(out[0].image, truth.timestamp, out[1].image, truth.timestamp, truth.joint_rad))
+        << "frame " << f;
+    if (truth.people.empty()) {
+      have_last = false;
+      continue;
+    }
+    const sim::PersonTruth& tp = truth.people[0];
+    const bool still = have_last && (tp.position_m - last).norm() < 0.005;
+    last = tp.position_m;
+    have_last = true;
+    if (!still || tp.min_distance_m > 1.0) continue;
+    ++standing;
+    double lower = std::numeric_limits<double>::infinity();  // what the monitor acts on: every person reported
+    for (const auto& p : chain->result().persons) lower = std::min(lower, p.distance.lower_m);
+    if (!std::isfinite(lower)) continue;
+    ++located;
+    worst = std::max(worst, lower - tp.min_distance_m);
+    EXPECT_LE(lower, tp.min_distance_m + 0.15) << "frame " << f << " truth " << tp.min_distance_m;
+  }
+  ASSERT_GT(standing, 60);
+  EXPECT_EQ(located, standing);
+  RecordProperty("worst_overestimate_m", std::to_string(worst));
 }
 
 }  // namespace
