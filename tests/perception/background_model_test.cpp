@@ -892,7 +892,7 @@ TEST(BackgroundModel, TogglesRaiseTheFlickerCounterInsideTheBoxUpToTheCap) {
   cv::Mat1i toggles(size, 0);
   for (int k = 0; k < 4; ++k) {
     for (int y = 0; y < size.height; ++y)
-      for (int x = 0; x < size.width; ++x) cur(y, x) = on(rng) ? static_cast<std::uint8_t>(1 + (x % 200)) : 0;
+      for (int x = 0; x < size.width; ++x) cur(y, x) = static_cast<std::uint8_t>(on(rng) ? 1 + (x % 200) : 0);
     for (int y = box.y; y < box.y + box.height; ++y)
       for (int x = box.x; x < box.x + box.width; ++x) toggles(y, x) += (prev(y, x) != 0) != (cur(y, x) != 0);
     m.add_toggles(prev, cur, box);
