@@ -303,10 +303,10 @@ PersonChain::TrackMemory* PersonChain::memory_for(std::size_t c, std::uint32_t i
 void PersonChain::build_candidates(std::size_t c) noexcept {
   auto& cands = candidates_[c];
   auto& tracks_of = candidate_track_[c];
-  auto& at_robot_of = candidate_at_robot_[c];
+  auto& at_blind_of = candidate_at_blind_[c];
   cands.clear();
   tracks_of.clear();
-  at_robot_of.clear();
+  at_blind_of.clear();
   for (auto& m : memory_[c]) m.alive = false;
   const auto& tracks = perception_[c].tracks();
   const auto& blobs = perception_[c].blobs();
@@ -371,7 +371,7 @@ void PersonChain::build_candidates(std::size_t c) noexcept {
     }
     cand.feature_count = k;
     if (!cands.push_back(cand) || !tracks_of.push_back(static_cast<std::uint8_t>(i)) ||
-        !at_robot_of.push_back(at_robot(c, cand.px) ? 1 : 0)) {
+        !at_blind_of.push_back(at_blind(c, cand.px) ? 1 : 0)) {
       overflow_ = true;
       break;
     }
@@ -380,17 +380,22 @@ void PersonChain::build_candidates(std::size_t c) noexcept {
     if (m.used && !m.alive) m = TrackMemory{};
 }
 
-// Whether a robot-mask pixel lies within the pixel bound (plus the extreme's averaging band) of px: the blob's
-// top may then end where the arm starts to hide the person, not at their head.
-bool PersonChain::at_robot(std::size_t c, const Eigen::Vector2d& px) const noexcept {
+// Whether, within the pixel bound (plus the extreme's averaging band) of px, lies a pixel where the detector is
+// blind: the robot mask, or a pixel in the image circle the background model has never seen (it cannot show a
+// person standing still there). The blob's top may then end there, not at the person's head.
+bool PersonChain::at_blind(std::size_t c, const Eigen::Vector2d& px) const noexcept {
   const cv::Mat1b& m = masks_[c];
-  if (!cfg_.use_robot_mask || m.empty()) return false;
+  const bool use_mask = cfg_.use_robot_mask && !m.empty();
+  const cv::Mat1b& st = perception_[c].background().state_image();
+  const cv::Mat1b& valid = perception_[c].valid_mask();
   const int r = static_cast<int>(std::ceil(cfg_.pixel_noise.bound_px + kExtremeBandPx)) + 1;
   const int cx = static_cast<int>(std::lround(px.x())), cy = static_cast<int>(std::lround(px.y()));
-  for (int y = std::max(0, cy - r); y <= std::min(m.rows - 1, cy + r); ++y) {
-    const std::uint8_t* row = m.ptr<std::uint8_t>(y);
-    for (int x = std::max(0, cx - r); x <= std::min(m.cols - 1, cx + r); ++x)
-      if (row[x] != 0) return true;
+  for (int y = std::max(0, cy - r); y <= std::min(st.rows - 1, cy + r); ++y) {
+    const std::uint8_t* mr = use_mask ? m.ptr<std::uint8_t>(y) : nullptr;
+    const std::uint8_t* sr = st.ptr<std::uint8_t>(y);
+    const std::uint8_t* vr = valid.ptr<std::uint8_t>(y);
+    for (int x = std::max(0, cx - r); x <= std::min(st.cols - 1, cx + r); ++x)
+      if ((mr != nullptr && mr[x] != 0) || (vr[x] != 0 && sr[x] == 0)) return true;
   }
   return false;
 }
@@ -474,8 +479,9 @@ bool PersonChain::single_regions(std::size_t c, std::size_t k, MonoTime t, bool&
   // without a stereo fix may be a fragment (a hand, a leg, half a body behind the arm) whose top is lower, so its
   // stretch goes down to the floor: nearer, never farther than the truth could be.
   if (mem == nullptr || !mem->has_prior) top = cfg_.workspace;
-  // Nor is it a head where the arm may hide what is above it (a person reaching past or standing behind the arm).
-  if (candidate_at_robot_[c][k] != 0) top = cfg_.workspace;
+  // Nor is it a head where the arm may hide what is above it (a person reaching past or standing behind the arm),
+  // or where the model cannot see a still person above it (pixels it never saw).
+  if (candidate_at_blind_[c][k] != 0) top = cfg_.workspace;
   auto ray = vision::single_camera_interval(rig_.cameras[c], static_cast<int>(c), cand.px, cand.noise, top);
   // A ray that never rises to min_top_height (an object's top below the cameras' horizon: not a standing person,
   // or one lying down) gets the whole workspace down to the floor: still bounded, never dropped.
@@ -756,13 +762,14 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
         const bool implausible = !reaches_heights(located, cfg_.workspace.z_min_m, cfg_.workspace.z_max_m);
         (void)vision::clip_to_heights(located, cfg_.workspace.z_min_m, cfg_.workspace.z_max_m);
         column_regions(located, cfg_.body_radius_m, kMaxStereoColumns);
-        // Where the arm may hide the top in either camera, the two top pixels can be different body points (the
-        // arm cuts the person at different heights in the two views): their rays meet somewhere, often far
+        // Where the arm may hide the top in either camera (or the model is blind above it), the two top pixels can be
+        // different body points (the arm cuts the person at different heights in the two views): their rays meet
+        // somewhere, often far
         // behind the person, and the pair's region is no bound (session 15: a person 0.3 m from the arm, the
         // pair's lower bound 1.7 m). Both cameras' one-camera bounds join it; such a pair teaches no prior and
         // no height.
         const bool unsure =
-            implausible || candidate_at_robot_[0][m.index0] != 0 || candidate_at_robot_[1][m.index1] != 0;
+            implausible || candidate_at_blind_[0][m.index0] != 0 || candidate_at_blind_[1][m.index1] != 0;
         // A pixel carried from an earlier frame (held, merged or coasting track) is the old extreme moved by that
         // camera's box shift; the two cameras' shifts disagree, so the pair's point is poor (its region, with the
         // widened pixel bound, stays the bound). The nominal then comes from the track's last stereo point of

@@ -212,7 +212,7 @@ class PersonChain {
   DistanceInterval single_nominal_{};
   NominalSource single_nominal_source_ = NominalSource::kNearEnd;
   double single_nominal_height_ = 0.0;
-  [[nodiscard]] bool at_robot(std::size_t c, const Eigen::Vector2d& px) const noexcept;
+  [[nodiscard]] bool at_blind(std::size_t c, const Eigen::Vector2d& px) const noexcept;
   void remember_height(std::size_t c, int id, double z) noexcept;
   void remember_prior(std::size_t c, int id, const vision::PositionInterval& region, MonoTime t) noexcept;
   bool emit_person(const std::array<std::int32_t, 2>& track, const std::array<int, 2>& px_index, std::uint8_t cameras,
@@ -222,9 +222,10 @@ class PersonChain {
   std::array<std::array<TrackMemory, vision::Tracker::kMaxTracks>, 2> memory_{};
   std::array<FixedVector<vision::MatchCandidate, vision::kMaxStereoCandidates>, 2> candidates_{};
   std::array<FixedVector<std::uint8_t, vision::kMaxStereoCandidates>, 2> candidate_track_{};
-  // Per candidate: 1 when its pixel lies at the robot mask, so the arm may hide the body part above it (the top
-  // pixel is then not necessarily the same body point in both cameras, nor a head).
-  std::array<FixedVector<std::uint8_t, vision::kMaxStereoCandidates>, 2> candidate_at_robot_{};
+  // Per candidate: 1 when its pixel lies at the robot mask or at pixels the background model never saw, so the
+  // body part above it may be hidden or undetectable (the top pixel is then not necessarily the same body point in
+  // both cameras, nor a head).
+  std::array<FixedVector<std::uint8_t, vision::kMaxStereoCandidates>, 2> candidate_at_blind_{};
   vision::MatchResult match_{};
   FixedVector<vision::PositionInterval, kMaxRegions> regions_{};
   bool overflow_ = false;

@@ -51,7 +51,10 @@ namespace {
 inline double seconds(Duration d) noexcept { return static_cast<double>(d.count()) * 1e-9; }
 
 constexpr std::uint8_t kHardProtect = 255;  // no_update value that flicker never overrides
-constexpr int kFlickerDecayUpdates = 4;     // flicker counters lose 1 every 4th update of their row
+// no_update value: background for the caller, but an unseen pixel must not take this frame as its first sight
+// (a tracked person may be standing in it). BackgroundModel::kFirstSightProtect.
+constexpr std::uint8_t kNoFirstSight = BackgroundModel::kFirstSightProtect;
+constexpr int kFlickerDecayUpdates = 4;  // flicker counters lose 1 every 4th update of their row
 
 // Per-pixel model state.
 constexpr std::uint8_t kUnseen = 0;     // background never seen (hidden by the robot at initialisation)
@@ -239,7 +242,7 @@ void row_scalar(int x0, int x1, const std::uint8_t* img, std::uint8_t* prev, std
     }
     const bool fg = model_ok ? model_fg : diff_fg;
     const bool changed = model_ok ? (model_fg || (diff_fg && !bimodal)) : diff_fg;
-    const bool learnable = noupd == nullptr || noupd[xi] == 0;
+    const bool learnable = noupd == nullptr || noupd[xi] == 0 || noupd[xi] == kNoFirstSight;
     int fl = flicker[xi] - (c.decay_flicker ? 1 : 0);
     fl = std::max(std::clamp(fl, 0, int{c.flicker_cap}), int{fl_floor[xi]});
     flicker[xi] = static_cast<std::uint8_t>(fl);
@@ -256,7 +259,7 @@ void row_scalar(int x0, int x1, const std::uint8_t* img, std::uint8_t* prev, std
       if (r.col_min < 0) r.col_min = x;
       r.col_max = x;
     }
-    if (c.update && may_learn) {
+    if (c.update && may_learn && !(st == kUnseen && noupd != nullptr && noupd[xi] == kNoFirstSight)) {
       const bool first_sight = st == kUnseen;
       const float rate = st == kReady ? c.rate_ready : c.rate;
       if (c.mode_step > 0 && outside1 && !first_sight) {
@@ -433,10 +436,11 @@ void process_row(int width, const std::uint8_t* img, std::uint8_t* prev, std::ui
     v_store(out + px, fg);
     v_uint8x16 g = vmask, learn = vmask;
     if (noupd != nullptr) {
-      const v_uint8x16 nu = v_load(noupd + px);
-      g = g & (nu == zero);
+      const v_uint8x16 nu = v_load(noupd + px), no_first = nu == v_setall_u8(kNoFirstSight);
+      g = g & ((nu == zero) | no_first);
       // Soft protection yields where the pixel keeps toggling (fl >= dyn, i.e. not dyn > fl).
       learn = learn & (g | ((nu < hard) & ~(dyn > fl)));
+      learn = learn & ~(no_first & (st == zero));  // an unseen pixel beside a tracked person stays unseen
     }
     const int fg_bits = v_signmask(fg);
     // Counted in u8 lanes and summed every 255 blocks: without -mpopcnt each __builtin_popcount is a libgcc call.
@@ -565,7 +569,7 @@ void BackgroundModel::count_kept(const cv::Mat& bgr, const cv::Mat1b& no_update,
       }
       ++n.all_n;
       n.all_changed += changed ? 1u : 0u;
-      if (nu == nullptr || nu[x] == 0) {
+      if (nu == nullptr || nu[x] == 0 || nu[x] == kNoFirstSight) {
         ++n.bg_n;
         n.bg_changed += changed ? 1u : 0u;
       }

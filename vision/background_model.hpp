@@ -31,11 +31,11 @@ namespace safetyd::vision {
 enum class BackgroundPhase : std::uint8_t { kBuilding = 1, kDetecting = 2 };
 
 enum class BackgroundError : std::uint8_t {
-  kBadParams,        // a parameter is out of its documented range
-  kBadImageType,     // the frame is not CV_8UC3
-  kBadImageSize,     // the frame size differs from the model's
-  kBadMask,          // a mask is not CV_8UC1 of the model's size
-  kTimeNotIncreasing // frame timestamps must increase strictly
+  kBadParams,         // a parameter is out of its documented range
+  kBadImageType,      // the frame is not CV_8UC3
+  kBadImageSize,      // the frame size differs from the model's
+  kBadMask,           // a mask is not CV_8UC1 of the model's size
+  kTimeNotIncreasing  // frame timestamps must increase strictly
 };
 
 [[nodiscard]] const char* to_string(BackgroundError e) noexcept;
@@ -83,10 +83,10 @@ struct BackgroundParams {
   // the arm, whose first uncovered samples are the arm's own edge (a trail of ghosts that, once tracked, is
   // protected from learning). Pixels that differ from the carried reference beyond k sigma and lie outside the
   // boxes the caller still tracks (light that is not a gain, e.g. daylight in a window) start unseen instead
-  // (frame difference, learnt from their first steady sample); inside a tracked box the reference stays, so a person standing there remains
-  // foreground. When more than this share of the reference's known pixels differ, it is not this room's light:
-  // plain rebuild from the frame. 0 disables, the default: in the 1-hour soak (docs/reliability.md, session 7,
-  // run 2) the arm ran 7x longer with it, but false tracks then accumulated after a frozen camera until the
+  // (frame difference, learnt from their first steady sample); inside a tracked box the reference stays, so a person
+  // standing there remains foreground. When more than this share of the reference's known pixels differ, it is not this
+  // room's light: plain rebuild from the frame. 0 disables, the default: in the 1-hour soak (docs/reliability.md,
+  // session 7, run 2) the arm ran 7x longer with it, but false tracks then accumulated after a frozen camera until the
   // track capacity overflowed (an unexplained fault); not yet understood, so it stays off. 0.5 is the tested value.
   double rebuild_reference_max_mismatch = 0.0;
   // Return after a global change: the model in use before a global change (if it was past phase 1) is kept, and
@@ -170,10 +170,10 @@ struct BackgroundParams {
 
 struct BackgroundStep {
   BackgroundPhase phase = BackgroundPhase::kBuilding;  // phase used to classify this frame
-  bool first_frame = false;    // model initialised from this frame; no detection is possible on it
-  bool global_change = false;  // illumination change: model rebuilt from this frame, back to phase 1
-  bool from_reference = false;      // first frame, classified against the commissioning reference
-  bool reference_rejected = false;  // first frame: the reference did not match the scene (as a global change)
+  bool first_frame = false;             // model initialised from this frame; no detection is possible on it
+  bool global_change = false;           // illumination change: model rebuilt from this frame, back to phase 1
+  bool from_reference = false;          // first frame, classified against the commissioning reference
+  bool reference_rejected = false;      // first frame: the reference did not match the scene (as a global change)
   bool rebuilt_from_reference = false;  // global change: the model restarted from the commissioning reference
   bool returned_to_previous = false;    // back to the model from before the last change (no rebuild): at a global
                                         // change, or (global_change false) after the sweep (return_check_frames)
@@ -187,16 +187,18 @@ struct BackgroundStep {
 
 class BackgroundModel {
  public:
+  static constexpr std::uint8_t kFirstSightProtect = 64;  // no_update value, see process()
   // valid_mask: 255 where the pixel is inside the image circle (vision/image_circle.hpp), 0 elsewhere;
   // pixels outside are never foreground and are not counted.
   [[nodiscard]] static Expected<BackgroundModel, BackgroundError> create(const BackgroundParams& params,
-                                                                        const cv::Mat1b& valid_mask);
+                                                                         const cv::Mat1b& valid_mask);
 
   // Classifies one BGR frame taken at `t` into raw_foreground (255 foreground, 0 background; CV_8UC1 of the
   // model's size, allocated once on first use) and updates the model. Pass the same raw_foreground every frame:
   // its previous content is the previous classification (for the flicker counters). no_update: CV_8UC1,
   // where the model must not learn this frame: 255 = hard (people's tracks, the robot), 1..254 = soft (the
-  // caller's last foreground; yields to flicker); an empty Mat means "learn everywhere".
+  // caller's last foreground; yields to flicker) except kFirstSightProtect (background, but a pixel never seen
+  // is not learnt from this frame: a person may stand in it); an empty Mat means "learn everywhere".
   //
   // hidden: CV_8UC1, nonzero where the robot hides the background in this frame (or empty). Pixels hidden when
   // the model is (re)initialised start "unseen": classified by frame difference, learnt from the first frame
@@ -206,8 +208,7 @@ class BackgroundModel {
   // keep_pixels: CV_8UC1 or empty; nonzero where the caller last saw its people (its last foreground). Inside
   // the keep boxes only pixels within keep_margin_px of it are carried (empty: the whole boxes).
   [[nodiscard]] Expected<BackgroundStep, BackgroundError> process(const cv::Mat& bgr, MonoTime t,
-                                                                  const cv::Mat1b& no_update,
-                                                                  cv::Mat1b& raw_foreground,
+                                                                  const cv::Mat1b& no_update, cv::Mat1b& raw_foreground,
                                                                   const cv::Mat1b& hidden = cv::Mat1b(),
                                                                   std::span<const cv::Rect> keep = {},
                                                                   const cv::Mat1b& keep_pixels = cv::Mat1b());
@@ -291,14 +292,14 @@ class BackgroundModel {
   // Model state, interleaved like the image (B, G, R per pixel).
   std::vector<float> mu_;
   std::vector<float> var_;
-  cv::Mat mean8_;   // CV_8UC3 rounded mu
-  cv::Mat thr8_;    // CV_8UC3 floor(k sigma)
-  cv::Mat thrd8_;   // CV_8UC3 floor(frame_diff_scale k sigma)
-  std::vector<cv::Mat> ring_;  // CV_8UC3 last frame_diff_lag frames
-  cv::Mat1b flicker_;          // per-pixel flicker counters
-  cv::Mat1b flicker_floor_;    // per-pixel lower bound of flicker_ (from the reference)
-  cv::Mat1b state_;            // per-pixel model state (unseen / normal / ready)
-  cv::Mat1b age_;              // per-pixel learning updates since (re)initialisation (saturating)
+  cv::Mat mean8_;                  // CV_8UC3 rounded mu
+  cv::Mat thr8_;                   // CV_8UC3 floor(k sigma)
+  cv::Mat thrd8_;                  // CV_8UC3 floor(frame_diff_scale k sigma)
+  std::vector<cv::Mat> ring_;      // CV_8UC3 last frame_diff_lag frames
+  cv::Mat1b flicker_;              // per-pixel flicker counters
+  cv::Mat1b flicker_floor_;        // per-pixel lower bound of flicker_ (from the reference)
+  cv::Mat1b state_;                // per-pixel model state (unseen / normal / ready)
+  cv::Mat1b age_;                  // per-pixel learning updates since (re)initialisation (saturating)
   std::vector<float> mu2_, var2_;  // second mode, interleaved like mu_/var_
   cv::Mat1b ev1_, ev2_;            // evidence counters of mode 1 and mode 2 (0: mode 2 empty)
   cv::Mat1b seen1_;                // row updates left in which mode 1 counts as recently seen

@@ -198,6 +198,19 @@ void PerceptionPipeline::build_no_update(const cv::Mat1b& robot_mask) noexcept {
     for (; k < n; ++k) d[k] = (rr != nullptr && rr[k] != 0) ? 255 : (fr[k] != 0 ? 128 : 0);
   }
   const cv::Rect all(0, 0, final_.cols, final_.rows);
+  // Around each person's box, pixels the model has never seen (behind the arm when it was made, unknown in the
+  // reference) take no first sight: the part of the person the blob misses there (a head beside the arm) would
+  // be learnt at once as background. They stay unseen until nobody is tracked beside them.
+  for (const Track& tr : tracker_.tracks()) {
+    if (tr.artefact) continue;
+    const int m = std::clamp(std::max(tr.box.width, tr.box.height) / 2, 8, 64);
+    const cv::Rect g = cv::Rect(tr.box.x - m, tr.box.y - m, tr.box.width + 2 * m, tr.box.height + 2 * m) & all;
+    for (int y = g.y; y < g.y + g.height; ++y) {
+      std::uint8_t* d = no_update_.ptr<std::uint8_t>(y);
+      for (int x = g.x; x < g.x + g.width; ++x)
+        if (d[x] == 0) d[x] = BackgroundModel::kFirstSightProtect;
+    }
+  }
   for (const Track& tr : tracker_.tracks()) {
     if (tr.artefact) continue;
     const cv::Rect r = tr.box & all;

@@ -101,14 +101,10 @@ TEST(PersonChainScenario, PersonPresentFromTheFirstFrameIsFoundWithTheReference)
   EXPECT_GE(located, static_cast<int>(std::ceil(0.99 * frames))) << located << " of " << frames;
 }
 
-// A person who stands 0.3 m from the arm, partly behind its lower links in both cameras (tests/chain/data/
-// chain_at_arm.toml): each camera's blob ends where the arm starts, the two top pixels are different body points and
-// their rays meet far behind the person. The pair's region is then no bound; the chain adds both cameras' one-camera
-// bounds (session 15: before, the lower bound was up to 1.49 m above the truth for 26 frames). Checked while the
-// person stands (the truth moves < 5 mm between frames): running, a stride puts the front foot 0.6 m ahead of the
-// body, below the cameras' horizon and beyond the body radius, which is C's share of ISO 13855, not this bound's.
-TEST(PersonChainScenario, APersonPartlyBehindTheArmKeepsALowerBoundAtTheTruth) {
-  const std::string file = std::string(SAFETYD_SOURCE_DIR) + "/tests/chain/data/chain_at_arm.toml";
+// While a person stands within 1 m of the robot (the truth moves < 5 mm between frames), the lowest lower bound the
+// chain reports (what the monitor acts on) never exceeds the truth by more than 0.15 m, and someone is reported.
+void expect_standing_lower_bound(const std::string& name) {
+  const std::string file = std::string(SAFETYD_SOURCE_DIR) + "/tests/chain/data/" + name;
   auto spec = config::load_scenario(file);
   ASSERT_TRUE(spec) << spec.error().to_string();
   auto simr = sim::Simulator::create(*spec);
@@ -151,7 +147,26 @@ TEST(PersonChainScenario, APersonPartlyBehindTheArmKeepsALowerBoundAtTheTruth) {
   }
   ASSERT_GT(standing, 60);
   EXPECT_EQ(located, standing);
-  RecordProperty("worst_overestimate_m", std::to_string(worst));
+  ::testing::Test::RecordProperty("worst_overestimate_m", std::to_string(worst));
+}
+
+// A person who stands 0.3 m from the arm, partly behind its lower links in both cameras (tests/chain/data/
+// chain_at_arm.toml): each camera's blob ends where the arm starts, the two top pixels are different body points and
+// their rays meet far behind the person. The pair's region is then no bound; the chain adds both cameras' one-camera
+// bounds (session 15: before, the lower bound was up to 1.49 m above the truth for 26 frames). Checked while the
+// person stands (the truth moves < 5 mm between frames): running, a stride puts the front foot 0.6 m ahead of the
+// body, below the cameras' horizon and beyond the body radius, which is C's share of ISO 13855, not this bound's.
+TEST(PersonChainScenario, APersonPartlyBehindTheArmKeepsALowerBoundAtTheTruth) {
+  expect_standing_lower_bound("chain_at_arm.toml");
+}
+
+// The same stand reached at walking speed (tests/chain/data/chain_beside_arm.toml): pixels beside the arm's shoulder
+// that the commissioning reference does not know (the arm covered them while it was recorded) were learnt from
+// their first sight, with the person's head in them, so camera 0's blob lost the head top and the pair of tops
+// triangulated 2.2-2.65 m up (lower bound up to 0.75 m above the truth, session 15). Now such pixels take no first
+// sight beside a tracked person, and a top next to pixels the model never saw is treated as a top at the arm.
+TEST(PersonChainScenario, APersonBesideTheArmWherePixelsWereNeverSeenKeepsALowerBoundAtTheTruth) {
+  expect_standing_lower_bound("chain_beside_arm.toml");
 }
 
 }  // namespace

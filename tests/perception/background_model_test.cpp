@@ -909,5 +909,47 @@ TEST(BackgroundModel, TogglesRaiseTheFlickerCounterInsideTheBoxUpToTheCap) {
   EXPECT_GT(capped, 50);  // the cap is reached (3 or 4 toggles of 4)
 }
 
+// A pixel the model has never seen (hidden by the arm when the model was made) learns from its first sight, unless
+// the caller marks it kFirstSightProtect (a tracked person beside it may be standing in it): it then stays unseen.
+// The mark changes nothing for pixels already seen (their statistics equal an unmarked run's).
+TEST(BackgroundModel, FirstSightProtectionKeepsAnUnseenPixelUnseenAndNothingElse) {
+  const cv::Size size(64, 48);
+  const cv::Rect arm(20, 10, 12, 16);
+  const cv::Mat3b room = test::textured_background(size);
+  cv::Mat3b with_arm = room.clone();
+  with_arm(arm).setTo(cv::Vec3b(120, 120, 120));
+  cv::Mat3b with_head = room.clone();
+  with_head(arm).setTo(cv::Vec3b(40, 45, 60));  // the arm has gone; someone's head is where it was
+  cv::Mat1b hidden(size, static_cast<std::uint8_t>(0));
+  hidden(arm).setTo(255);
+  BackgroundParams p;
+  BackgroundModel plain = make(p, size), marked = make(p, size);
+  cv::Mat1b out_plain, out_marked;
+  ASSERT_TRUE(plain.process(with_arm, frame_time(0), {}, out_plain, hidden));
+  ASSERT_TRUE(marked.process(with_arm, frame_time(0), {}, out_marked, hidden));
+  EXPECT_EQ(marked.state_image()(arm.y, arm.x), 0);  // unseen
+  cv::Mat1b none(size, static_cast<std::uint8_t>(0));
+  cv::Mat1b mark(size, BackgroundModel::kFirstSightProtect);
+  for (int f = 1; f <= 2 * p.update_row_stride; ++f) {
+    ASSERT_TRUE(plain.process(with_head, frame_time(f), none, out_plain));
+    ASSERT_TRUE(marked.process(with_head, frame_time(f), mark, out_marked));
+  }
+  int plain_unseen = 0, marked_unseen = 0, differing_seen = 0;
+  for (int y = 0; y < size.height; ++y)
+    for (int x = 0; x < size.width; ++x) {
+      const bool in_arm = arm.contains(cv::Point(x, y));
+      plain_unseen += plain.state_image()(y, x) == 0;
+      marked_unseen += marked.state_image()(y, x) == 0;
+      if (!in_arm)
+        for (int ch = 0; ch < 3; ++ch)
+          differing_seen += plain.mean_at(y, x, ch) != marked.mean_at(y, x, ch) ||
+                            plain.variance_at(y, x, ch) != marked.variance_at(y, x, ch);
+    }
+  EXPECT_EQ(plain_unseen, 0);                                      // the head was learnt at first sight
+  EXPECT_EQ(marked_unseen, arm.area());                            // with the mark, never
+  EXPECT_EQ(differing_seen, 0);                                    // and nothing else changed
+  EXPECT_NEAR(plain.mean_at(arm.y + 3, arm.x + 3, 2), 60.0, 1.0);  // plain: the head is the background now
+}
+
 }  // namespace
 }  // namespace safetyd::vision
