@@ -48,6 +48,7 @@ bool ChainConfig::valid() const noexcept {
   if (!(body_radius_m >= 0.0) || !(body_nominal_radius_m >= 0.0) || body_nominal_radius_m > body_radius_m ||
       !std::isfinite(body_radius_m))
     return false;
+  if (!(stride_reach_m >= body_radius_m) || !std::isfinite(stride_reach_m)) return false;
   if (!std::isfinite(min_top_height_m)) return false;
   if (!std::isfinite(prior_top_height_m) || !(prior_top_height_m > workspace.z_min_m) ||
       !(prior_top_height_m <= workspace.z_max_m))
@@ -432,9 +433,19 @@ void PersonChain::column_regions(const vision::PositionInterval& r, double body_
   }
 }
 
+vision::PositionInterval PersonChain::stride_sphere(const vision::PositionInterval& column) const noexcept {
+  vision::PositionInterval s = column;
+  s.far = column.near;  // the column's floor end
+  s.nominal = column.near;
+  s.radius = column.radius - cfg_.body_radius_m + cfg_.stride_reach_m;
+  s.near_radius = -1.0;
+  return s;
+}
+
 void PersonChain::add_region_bounds(Box3& box, bool& first) const noexcept {
-  for (std::size_t i = 0; i < regions_.size(); ++i) {
-    const auto& r = regions_[i];
+  const bool stride = cfg_.stride_reach_m > cfg_.body_radius_m;
+  for (std::size_t i = 0; i < regions_.size() * (stride ? 2u : 1u); ++i) {
+    const auto r = i < regions_.size() ? regions_[i] : stride_sphere(regions_[i - regions_.size()]);
     for (const Eigen::Vector3d* p : {&r.near, &r.far}) {
       const Box3 b{p->x() - r.radius, p->y() - r.radius, p->z() - r.radius,
                    p->x() + r.radius, p->y() + r.radius, p->z() + r.radius};
@@ -628,6 +639,21 @@ bool PersonChain::emit_person(const std::array<std::int32_t, 2>& track, const st
     unlocated_ = true;
   } else {
     est.distance = *d;
+    // A stride's foot at the floor (ChainConfig::stride_reach_m): a sphere on the floor under each column, as wide
+    // as the column's uncertainty plus the reach. Only the lower side: the upper end stays the columns'.
+    const double extra = cfg_.stride_reach_m - cfg_.body_radius_m;
+    if (extra > 0.0) {
+      for (std::size_t i = 0; i < regions_.size(); ++i) {
+        const vision::PositionInterval sphere = stride_sphere(regions_[i]);
+        if (auto ds = min_distance(sphere, pose_); ds && ds->lower_m < est.distance.lower_m) {
+          est.distance.lower_m = ds->lower_m;
+          est.distance.nearest_part = ds->nearest_part;
+          est.distance.robot_point = ds->robot_point;
+          est.distance.person_point = ds->person_point;
+        }
+      }
+      est.distance.nominal_m = std::max(est.distance.nominal_m, est.distance.lower_m);
+    }
     // The columns are alternatives (the located point lies in one of them: a ray's or a stereo region's stretch),
     // so the person is no farther than the farthest column's upper end, not the nearest one's, which
     // min_distance(span) gives (it treats regions as body parts that are all occupied). Only the upper (and the

@@ -54,6 +54,13 @@ struct ChainConfig {
   double body_radius_m = 0.22;
   // Radius of a typical body (torso front 0.12 m, side 0.195 m, toes 0.192 m) for the nominal estimate only.
   double body_nominal_radius_m = 0.15;
+  // Reach of a foot from the body's vertical at floor level during a stride: the lower bound also covers a sphere
+  // of this radius (plus the column's own uncertainty) centred on the floor under every column. A leg swings about
+  // the hip, so the foot is farthest out at the floor and the reach shrinks with height (the sphere is zero wide at
+  // its radius above the floor). The feet are below both lenses' horizons for anyone farther than a few metres, so
+  // no measurement bounds them: without this a running stride's front foot (hip height 0.9 m, swing 0.5 rad, toes
+  // 0.19 m ahead of the ankle: 0.62 m) lay 0.4 m outside body_radius_m (docs/safety.md). Must be >= body_radius_m.
+  double stride_reach_m = 0.65;
   // One-camera bound: the located point (the top of a person's silhouette) is at least this high above the floor
   // (a standing or crouching adult; below it only a person lying down), so the ray stretch starts there.
   double min_top_height_m = 0.8;
@@ -205,6 +212,8 @@ class PersonChain {
   void build_candidates(std::size_t c) noexcept;
   void column_regions(const vision::PositionInterval& r, double body_radius, std::size_t max_columns) noexcept;
   void add_region_bounds(Box3& box, bool& first) const noexcept;
+  // The floor sphere of a column that covers a stride's foot (ChainConfig::stride_reach_m).
+  [[nodiscard]] vision::PositionInterval stride_sphere(const vision::PositionInterval& column) const noexcept;
   [[nodiscard]] bool single_regions(std::size_t c, std::size_t k, MonoTime t, bool& far_clamped) noexcept;
   // Set by single_regions when the track has a stereo prior: the best single estimate (the ray point nearest the
   // prior's point). A nominal only; the bound is the region.

@@ -169,5 +169,49 @@ TEST(PersonChainScenario, APersonBesideTheArmWherePixelsWereNeverSeenKeepsALower
   expect_standing_lower_bound("chain_beside_arm.toml");
 }
 
+// A person running at 2.0 m/s up to the base and off again (tests/chain/data/chain_run.toml). Running, the front foot
+// of a stride is up to 0.6 m ahead of the body (the simulator swings the leg 0.55 rad about the hip), below both
+// cameras' horizons, so no pixel of it is measured; the lower bound covers it through ChainConfig::stride_reach_m.
+// Checked in every frame someone is reported: the lowest lower bound (what the monitor acts on) never exceeds the
+// simulator's exact distance, feet included (session 16: without the stride sphere it did by up to 0.157 m).
+TEST(PersonChainScenario, ARunningPersonsLowerBoundCoversTheFrontFoot) {
+  const std::string file = std::string(SAFETYD_SOURCE_DIR) + "/tests/chain/data/chain_run.toml";
+  auto spec = config::load_scenario(file);
+  ASSERT_TRUE(spec) << spec.error().to_string();
+  auto simr = sim::Simulator::create(*spec);
+  ASSERT_TRUE(simr);
+  sim::Simulator& sim = *simr;
+  const ChainConfig cfg = eval::chain_config_for(*spec);
+  auto chainr = PersonChain::create(sim.rig(), cfg);
+  ASSERT_TRUE(chainr);
+  auto chain = std::make_unique<PersonChain>(std::move(chainr).value());
+  auto ref = eval::record_sim_reference(*spec, cfg, 60);
+  ASSERT_TRUE(ref) << ref.error();
+  ASSERT_TRUE(eval::apply_reference(*chain, *ref));
+  std::array<sim::RenderedCamera, 2> out;
+  sim::FrameTruth truth;
+  sim.allocate(out, truth);
+  int running = 0, reported = 0;
+  double worst = -std::numeric_limits<double>::infinity();
+  for (std::int64_t f = 0; f < sim.frame_count(); ++f) {
+    sim.render(f, out, truth);
+    ASSERT_TRUE(chain->process(out[0].image, truth.timestamp, out[1].image, truth.timestamp, truth.joint_rad))
+        << "frame " << f;
+    if (truth.people.empty()) continue;
+    const sim::PersonTruth& tp = truth.people[0];
+    if (std::max(tp.visible_pixels[0], tp.visible_pixels[1]) < 200) continue;
+    ++running;
+    double lower = std::numeric_limits<double>::infinity();
+    for (const auto& p : chain->result().persons) lower = std::min(lower, p.distance.lower_m);
+    if (!std::isfinite(lower)) continue;
+    ++reported;
+    worst = std::max(worst, lower - tp.min_distance_m);
+    EXPECT_LE(lower, tp.min_distance_m) << "frame " << f << " truth " << tp.min_distance_m;
+  }
+  ASSERT_GT(running, 60);
+  EXPECT_GE(reported, running - 3);  // a track is confirmed on its second detection
+  ::testing::Test::RecordProperty("worst_overestimate_m", std::to_string(worst));
+}
+
 }  // namespace
 }  // namespace safetyd::safety

@@ -175,10 +175,11 @@ TEST(PersonChain, OneCameraBoundNeverAboveTruth) {
 // box (the arm at zero joints is farther). The lower bound must never exceed it, and far out it must stay within
 // the error the geometry states: the depth shortfall of the near end, rho (delta0 + delta1) / parallax (first order:
 // the near end's rays are turned toward each other by both angular bounds), plus the radius of the error cone there
-// (rho max(delta)), plus the chain's body term (body_radius_m around the located head point) and one column step
-// (kColumnStep, the column a piece of the stretch is covered by). delta_i = the pixel bound (doubled for a held
-// pixel, coast_bound_factor) times the lens' angle per pixel at the head point. The body there is 4-5 m away: one
-// capsule as wide at its near end as at its far end put the bound within a metre of the robot (issue: soak scene).
+// (rho max(delta)), plus the chain's body term (at the floor, where the base is, the stride sphere's stride_reach_m
+// around the located head point's vertical) and one column step (kColumnStep, the column a piece of the stretch is
+// covered by). delta_i = the pixel bound (doubled for a held pixel, coast_bound_factor) times the lens' angle per
+// pixel at the head point. The body there is 4-5 m away: one capsule as wide at its near end as at its far end put
+// the bound within a metre of the robot (issue: soak scene).
 TEST(PersonChain, StandingPersonFarAndNearGetsABoundWithinTheGeometricError) {
   struct Case {
     Eigen::Vector2d xy;
@@ -222,8 +223,9 @@ TEST(PersonChain, StandingPersonFarAndNearGetsABoundWithinTheGeometricError) {
       }
       const double rho = (head - 0.5 * (c[0] + c[1])).norm();
       const double parallax = std::acos((head - c[0]).normalized().dot((head - c[1]).normalized()));
-      const double error = rho * (delta[0] + delta[1]) / parallax + rho * std::max(delta[0], delta[1]) +
-                           cfg.body_radius_m + 0.20;
+      // The body term at the floor, where the base is: the stride sphere's reach (stride_reach_m >= body_radius_m).
+      const double error =
+          rho * (delta[0] + delta[1]) / parallax + rho * std::max(delta[0], delta[1]) + cfg.stride_reach_m + 0.20;
       EXPECT_GE(p.distance.lower_m, truth - error)
           << "frame " << f << " at " << cs.xy.transpose() << " truth " << truth << " error " << error;
     }
@@ -465,6 +467,16 @@ TEST(PersonChain, CreateRefusesBadConfigAndCalibration) {
   ChainConfig cfg;
   cfg.max_person_speed_mps = -1.0;
   auto c = PersonChain::create(rig, cfg);
+  ASSERT_FALSE(c);
+  EXPECT_EQ(c.error(), ChainErrc::kBadConfig);
+  // A stride reach below the body radius would cover less at the floor than the standing body does.
+  ChainConfig stride;
+  stride.stride_reach_m = stride.body_radius_m - 0.01;
+  c = PersonChain::create(rig, stride);
+  ASSERT_FALSE(c);
+  EXPECT_EQ(c.error(), ChainErrc::kBadConfig);
+  stride.stride_reach_m = std::numeric_limits<double>::infinity();
+  c = PersonChain::create(rig, stride);
   ASSERT_FALSE(c);
   EXPECT_EQ(c.error(), ChainErrc::kBadConfig);
   // A camera inside the arm's column.
