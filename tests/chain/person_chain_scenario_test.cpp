@@ -17,19 +17,39 @@
 namespace safetyd::safety {
 namespace {
 
-TEST(PersonChainScenario, LowerBoundNeverAboveTruthAndThePersonIsLocated) {
-  const std::string file = std::string(SAFETYD_SOURCE_DIR) + "/tests/chain/data/chain_approach.toml";
+// A scenario's simulator and a chain built from its calibration, with the commissioning reference the installer
+// records (60 empty-room frames, as safety-eval distance records it) when `reference` is set.
+struct ScenarioRun {
+  std::unique_ptr<sim::Simulator> sim;
+  std::unique_ptr<PersonChain> chain;
+  std::array<sim::RenderedCamera, 2> out;
+  sim::FrameTruth truth;
+};
+
+void open_run(const std::string& file, bool reference, ScenarioRun& run) {
   auto spec = config::load_scenario(file);
   ASSERT_TRUE(spec) << spec.error().to_string();
   auto simr = sim::Simulator::create(*spec);
   ASSERT_TRUE(simr);
-  sim::Simulator& sim = *simr;
-  auto chainr = PersonChain::create(sim.rig(), eval::chain_config_for(*spec));
+  run.sim = std::make_unique<sim::Simulator>(std::move(simr).value());
+  const ChainConfig cfg = eval::chain_config_for(*spec);
+  auto chainr = PersonChain::create(run.sim->rig(), cfg);
   ASSERT_TRUE(chainr);
-  auto chain = std::make_unique<PersonChain>(std::move(chainr).value());
-  std::array<sim::RenderedCamera, 2> out;
-  sim::FrameTruth truth;
-  sim.allocate(out, truth);
+  run.chain = std::make_unique<PersonChain>(std::move(chainr).value());
+  if (reference) {
+    auto ref = eval::record_sim_reference(*spec, cfg, 60);
+    ASSERT_TRUE(ref) << ref.error();
+    ASSERT_TRUE(eval::apply_reference(*run.chain, *ref));
+  }
+  run.sim->allocate(run.out, run.truth);
+}
+
+TEST(PersonChainScenario, LowerBoundNeverAboveTruthAndThePersonIsLocated) {
+  ScenarioRun run;
+  ASSERT_NO_FATAL_FAILURE(
+      open_run(std::string(SAFETYD_SOURCE_DIR) + "/tests/chain/data/chain_approach.toml", false, run));
+  auto& [sim_ptr, chain, out, truth] = run;
+  sim::Simulator& sim = *sim_ptr;
   const double warmup_s = 1.0;  // the person enters at 0.5 s; tracks are confirmed within a few frames
   int visible = 0, located = 0, tracked = 0, stereo = 0;
   for (std::int64_t f = 0; f < sim.frame_count(); ++f) {
@@ -66,22 +86,11 @@ TEST(PersonChainScenario, LowerBoundNeverAboveTruthAndThePersonIsLocated) {
 // stands still near the robot from the very first frame: without it, frame differencing cannot see them and the
 // model would learn them. Truth: the simulator's person pixels and exact distances.
 TEST(PersonChainScenario, PersonPresentFromTheFirstFrameIsFoundWithTheReference) {
-  const std::string file = std::string(SAFETYD_SOURCE_DIR) + "/config/scenarios/present_at_start.toml";
-  auto spec = config::load_scenario(file);
-  ASSERT_TRUE(spec) << spec.error().to_string();
-  auto simr = sim::Simulator::create(*spec);
-  ASSERT_TRUE(simr);
-  sim::Simulator& sim = *simr;
-  const ChainConfig cfg = eval::chain_config_for(*spec);
-  auto chainr = PersonChain::create(sim.rig(), cfg);
-  ASSERT_TRUE(chainr);
-  auto chain = std::make_unique<PersonChain>(std::move(chainr).value());
-  auto ref = eval::record_sim_reference(*spec, cfg, 60);
-  ASSERT_TRUE(ref) << ref.error();
-  ASSERT_TRUE(eval::apply_reference(*chain, *ref));
-  std::array<sim::RenderedCamera, 2> out;
-  sim::FrameTruth truth;
-  sim.allocate(out, truth);
+  ScenarioRun run;
+  ASSERT_NO_FATAL_FAILURE(
+      open_run(std::string(SAFETYD_SOURCE_DIR) + "/config/scenarios/present_at_start.toml", true, run));
+  auto& [sim_ptr, chain, out, truth] = run;
+  sim::Simulator& sim = *sim_ptr;
   int frames = 0, located = 0;
   // The person stands still at the first waypoint for 12 s; 3 s are enough to show they are never lost.
   for (std::int64_t f = 0; f < 90; ++f) {
@@ -104,22 +113,10 @@ TEST(PersonChainScenario, PersonPresentFromTheFirstFrameIsFoundWithTheReference)
 // While a person stands within 1 m of the robot (the truth moves < 5 mm between frames), the lowest lower bound the
 // chain reports (what the monitor acts on) never exceeds the truth by more than 0.15 m, and someone is reported.
 void expect_standing_lower_bound(const std::string& name) {
-  const std::string file = std::string(SAFETYD_SOURCE_DIR) + "/tests/chain/data/" + name;
-  auto spec = config::load_scenario(file);
-  ASSERT_TRUE(spec) << spec.error().to_string();
-  auto simr = sim::Simulator::create(*spec);
-  ASSERT_TRUE(simr);
-  sim::Simulator& sim = *simr;
-  const ChainConfig cfg = eval::chain_config_for(*spec);
-  auto chainr = PersonChain::create(sim.rig(), cfg);
-  ASSERT_TRUE(chainr);
-  auto chain = std::make_unique<PersonChain>(std::move(chainr).value());
-  auto ref = eval::record_sim_reference(*spec, cfg, 60);  // as safety-eval distance records it
-  ASSERT_TRUE(ref) << ref.error();
-  ASSERT_TRUE(eval::apply_reference(*chain, *ref));
-  std::array<sim::RenderedCamera, 2> out;
-  sim::FrameTruth truth;
-  sim.allocate(out, truth);
+  ScenarioRun run;
+  ASSERT_NO_FATAL_FAILURE(open_run(std::string(SAFETYD_SOURCE_DIR) + "/tests/chain/data/" + name, true, run));
+  auto& [sim_ptr, chain, out, truth] = run;
+  sim::Simulator& sim = *sim_ptr;
   Eigen::Vector3d last(0, 0, 0);
   bool have_last = false;
   int standing = 0, located = 0;
@@ -175,22 +172,10 @@ TEST(PersonChainScenario, APersonBesideTheArmWherePixelsWereNeverSeenKeepsALower
 // Checked in every frame someone is reported: the lowest lower bound (what the monitor acts on) never exceeds the
 // simulator's exact distance, feet included (session 16: without the stride sphere it did by up to 0.157 m).
 TEST(PersonChainScenario, ARunningPersonsLowerBoundCoversTheFrontFoot) {
-  const std::string file = std::string(SAFETYD_SOURCE_DIR) + "/tests/chain/data/chain_run.toml";
-  auto spec = config::load_scenario(file);
-  ASSERT_TRUE(spec) << spec.error().to_string();
-  auto simr = sim::Simulator::create(*spec);
-  ASSERT_TRUE(simr);
-  sim::Simulator& sim = *simr;
-  const ChainConfig cfg = eval::chain_config_for(*spec);
-  auto chainr = PersonChain::create(sim.rig(), cfg);
-  ASSERT_TRUE(chainr);
-  auto chain = std::make_unique<PersonChain>(std::move(chainr).value());
-  auto ref = eval::record_sim_reference(*spec, cfg, 60);
-  ASSERT_TRUE(ref) << ref.error();
-  ASSERT_TRUE(eval::apply_reference(*chain, *ref));
-  std::array<sim::RenderedCamera, 2> out;
-  sim::FrameTruth truth;
-  sim.allocate(out, truth);
+  ScenarioRun run;
+  ASSERT_NO_FATAL_FAILURE(open_run(std::string(SAFETYD_SOURCE_DIR) + "/tests/chain/data/chain_run.toml", true, run));
+  auto& [sim_ptr, chain, out, truth] = run;
+  sim::Simulator& sim = *sim_ptr;
   int running = 0, reported = 0;
   double worst = -std::numeric_limits<double>::infinity();
   for (std::int64_t f = 0; f < sim.frame_count(); ++f) {
