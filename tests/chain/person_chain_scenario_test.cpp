@@ -151,8 +151,7 @@ void expect_standing_lower_bound(const std::string& name) {
 // chain_at_arm.toml): each camera's blob ends where the arm starts, the two top pixels are different body points and
 // their rays meet far behind the person. The pair's region is then no bound; the chain adds both cameras' one-camera
 // bounds (session 15: before, the lower bound was up to 1.49 m above the truth for 26 frames). Checked while the
-// person stands (the truth moves < 5 mm between frames): running, a stride puts the front foot 0.6 m ahead of the
-// body, below the cameras' horizon and beyond the body radius, which is C's share of ISO 13855, not this bound's.
+// person stands (the truth moves < 5 mm between frames); a running stride is checked by the test below.
 TEST(PersonChainScenario, APersonPartlyBehindTheArmKeepsALowerBoundAtTheTruth) {
   expect_standing_lower_bound("chain_at_arm.toml");
 }
