@@ -443,9 +443,9 @@ vision::PositionInterval PersonChain::stride_sphere(const vision::PositionInterv
 }
 
 void PersonChain::add_region_bounds(Box3& box, bool& first) const noexcept {
-  const bool stride = cfg_.stride_reach_m > cfg_.body_radius_m;
-  for (std::size_t i = 0; i < regions_.size() * (stride ? 2u : 1u); ++i) {
-    const auto r = i < regions_.size() ? regions_[i] : stride_sphere(regions_[i - regions_.size()]);
+  // Each column and its stride sphere (at the column's floor end, at least as wide: it only ever grows the box).
+  for (std::size_t i = 0; i < 2 * regions_.size(); ++i) {
+    const auto r = i % 2 == 0 ? regions_[i / 2] : stride_sphere(regions_[i / 2]);
     for (const Eigen::Vector3d* p : {&r.near, &r.far}) {
       const Box3 b{p->x() - r.radius, p->y() - r.radius, p->z() - r.radius,
                    p->x() + r.radius, p->y() + r.radius, p->z() + r.radius};
@@ -640,19 +640,15 @@ bool PersonChain::emit_person(const std::array<std::int32_t, 2>& track, const st
   } else {
     est.distance = *d;
     // A stride's foot at the floor (ChainConfig::stride_reach_m): a sphere on the floor under each column, as wide
-    // as the column's uncertainty plus the reach. Only the lower side: the upper end stays the columns'.
-    const double extra = cfg_.stride_reach_m - cfg_.body_radius_m;
-    if (extra > 0.0) {
-      for (std::size_t i = 0; i < regions_.size(); ++i) {
-        const vision::PositionInterval sphere = stride_sphere(regions_[i]);
-        if (auto ds = min_distance(sphere, pose_); ds && ds->lower_m < est.distance.lower_m) {
-          est.distance.lower_m = ds->lower_m;
-          est.distance.nearest_part = ds->nearest_part;
-          est.distance.robot_point = ds->robot_point;
-          est.distance.person_point = ds->person_point;
-        }
+    // as the column's uncertainty plus the reach. Only the lower side: the upper end (and the nominal, already
+    // above the columns' lower end) stays the columns'.
+    for (std::size_t i = 0; i < regions_.size(); ++i) {
+      if (auto ds = min_distance(stride_sphere(regions_[i]), pose_); ds && ds->lower_m < est.distance.lower_m) {
+        est.distance.lower_m = ds->lower_m;
+        est.distance.nearest_part = ds->nearest_part;
+        est.distance.robot_point = ds->robot_point;
+        est.distance.person_point = ds->person_point;
       }
-      est.distance.nominal_m = std::max(est.distance.nominal_m, est.distance.lower_m);
     }
     // The columns are alternatives (the located point lies in one of them: a ray's or a stereo region's stretch),
     // so the person is no farther than the farthest column's upper end, not the nearest one's, which
@@ -790,10 +786,9 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
         column_regions(located, cfg_.body_radius_m, kMaxStereoColumns);
         // Where the arm may hide the top in either camera (or the model is blind above it), the two top pixels can be
         // different body points (the arm cuts the person at different heights in the two views): their rays meet
-        // somewhere, often far
-        // behind the person, and the pair's region is no bound (session 15: a person 0.3 m from the arm, the
-        // pair's lower bound 1.7 m). Both cameras' one-camera bounds join it; such a pair teaches no prior and
-        // no height.
+        // somewhere, often far behind the person, and the pair's region is no bound (session 15: a person 0.3 m
+        // from the arm, the pair's lower bound 1.7 m). Both cameras' one-camera bounds join it; such a pair
+        // teaches no prior and no height.
         const bool unsure =
             implausible || candidate_at_blind_[0][m.index0] != 0 || candidate_at_blind_[1][m.index1] != 0;
         // A pixel carried from an earlier frame (held, merged or coasting track) is the old extreme moved by that
