@@ -49,6 +49,7 @@ bool ChainConfig::valid() const noexcept {
       !std::isfinite(body_radius_m))
     return false;
   if (!(stride_reach_m >= body_radius_m) || !std::isfinite(stride_reach_m)) return false;
+  if (!(nominal_radius_per_stature >= 0.0) || !(nominal_radius_per_stature <= 0.5)) return false;
   if (!std::isfinite(min_top_height_m)) return false;
   if (!std::isfinite(prior_top_height_m) || !(prior_top_height_m > workspace.z_min_m) ||
       !(prior_top_height_m <= workspace.z_max_m))
@@ -239,14 +240,9 @@ bool PersonChain::scan_extreme(std::size_t c, const cv::Rect& box, Eigen::Vector
   return true;
 }
 
-// Nominal distance of a body whose axis passes through the stereo point X: every foreground pixel of the
-// candidate's blob (every 2nd row and column) is put on the body by its ray, where it enters a cylinder of the
-// typical body radius around the vertical through X (or, for a ray that passes it, e.g. a limb, where it comes
-// closest to the axis, if within the limb reach); the nearest such point to the robot is the body's nearest
-// point. Catches arms and legs toward the robot that the head top's column misses. No value when the blob has no
-// usable pixel (held tracks: no blob this frame).
-std::optional<double> PersonChain::nearest_body_distance(std::size_t c, std::size_t k,
-                                                         const Eigen::Vector3d& X) const noexcept {
+// The box of candidate k's blob in this frame, clipped to the image; none for a track without a blob (held,
+// merged or coasting).
+std::optional<cv::Rect> PersonChain::detected_blob_box(std::size_t c, std::size_t k) const noexcept {
   const auto& tracks = perception_[c].tracks();
   const auto& blobs = perception_[c].blobs();
   const std::size_t ti = candidate_track_[c][k];
@@ -255,12 +251,88 @@ std::optional<double> PersonChain::nearest_body_distance(std::size_t c, std::siz
   if (tr.support != vision::TrackSupport::kDetected || tr.blob < 0 || static_cast<std::size_t>(tr.blob) >= blobs.size())
     return std::nullopt;
   const cv::Mat1b& fg = perception_[c].foreground();
-  const cv::Rect b = blobs[static_cast<std::size_t>(tr.blob)].box & cv::Rect(0, 0, fg.cols, fg.rows);
+  return blobs[static_cast<std::size_t>(tr.blob)].box & cv::Rect(0, 0, fg.cols, fg.rows);
+}
+
+std::optional<Eigen::Vector2d> PersonChain::blob_bearing(std::size_t c, std::size_t k) const noexcept {
+  const auto box = detected_blob_box(c, k);
+  if (!box) return std::nullopt;
+  const cv::Mat1b& fg = perception_[c].foreground();
+  const cv::Rect b = *box;
+  const auto& cam = rig_.cameras[c];
+  const Eigen::Matrix3d R = cam.T_robot_camera.linear();
+  Eigen::Vector2d sum(0, 0);
+  // Every 2nd row and column, as nearest_body_distance: a person's blob still gives hundreds of votes.
+  for (int y = b.y; y < b.y + b.height; y += 2) {
+    const std::uint8_t* row = fg.ptr<std::uint8_t>(y);
+    for (int x = b.x; x < b.x + b.width; x += 2) {
+      if (row[x] != 255) continue;
+      const auto dc = cam.model.unproject(Eigen::Vector2d(static_cast<double>(x), static_cast<double>(y)));
+      if (!dc) continue;
+      const Eigen::Vector2d h = (R * *dc).head<2>();
+      const double n = h.norm();
+      if (n > 1e-9) sum += h / n;  // unit votes: a pixel near the zenith has no bearing to speak of
+    }
+  }
+  const double n = sum.norm();
+  if (!(n > 1e-9)) return std::nullopt;
+  return Eigen::Vector2d(sum / n);
+}
+
+std::optional<PersonChain::BodyAxis> PersonChain::bearing_axis(const vision::StereoMatch& m,
+                                                               const vision::StereoPoint& sp) const noexcept {
+  const auto u0 = blob_bearing(0, m.index0);
+  const auto u1 = blob_bearing(1, m.index1);
+  if (!u0 || !u1) return std::nullopt;
+  const std::array<Eigen::Vector3d, 2> o{rig_.cameras[0].T_robot_camera.translation(),
+                                         rig_.cameras[1].T_robot_camera.translation()};
+  // 0.01: within 0.6 degrees of parallel a thousandth of a radian of bearing moves the point metres.
+  const auto P = vision::intersect_bearings(o[0].head<2>(), *u0, o[1].head<2>(), *u1, 0.01);
+  if (!P) return std::nullopt;
+  // Inside the top points' stereo region (horizontally): else one blob's bearing is not the body's (the arm cuts
+  // it, or it holds more than the person) and the top point stays.
+  const Eigen::Vector2d n = sp.region.near.head<2>();
+  const Eigen::Vector2d nf = sp.region.far.head<2>() - n;
+  const double l2 = nf.squaredNorm();
+  const double s = l2 > 0.0 ? std::clamp((*P - n).dot(nf) / l2, 0.0, 1.0) : 0.0;
+  if ((n + s * nf - *P).norm() > vision::radius_at(sp.region, s)) return std::nullopt;
+  // Stature: the two top pixels' rays at the axis's horizontal distance.
+  double h = 0.0;
+  int hn = 0;
+  for (std::size_t c = 0; c < 2; ++c) {
+    const auto& cand = candidates_[c][c == 0 ? m.index0 : m.index1];
+    const auto ray = vision::pixel_ray(rig_.cameras[c], cand.px);
+    if (!ray) continue;
+    const double dh = ray->dir.head<2>().norm();
+    if (!(dh > 1e-6)) continue;
+    h += ray->origin.z() + ray->dir.z() * (*P - ray->origin.head<2>()).norm() / dh;
+    ++hn;
+  }
+  if (hn == 0) return std::nullopt;
+  const double stature = std::clamp(h / hn, cfg_.min_top_height_m, cfg_.workspace.z_max_m);
+  BodyAxis ax;
+  ax.point = Eigen::Vector3d(P->x(), P->y(), sp.point.z());
+  ax.radius = std::min(cfg_.nominal_radius_per_stature * stature, cfg_.body_radius_m);
+  return ax;
+}
+
+// Nominal distance of a body whose axis passes through the stereo point X: every foreground pixel of the
+// candidate's blob (every 2nd row and column) is put on the body by its ray, where it enters a cylinder of the
+// typical body radius around the vertical through X (or, for a ray that passes it, e.g. a limb, where it comes
+// closest to the axis, if within the limb reach); the nearest such point to the robot is the body's nearest
+// point. Catches arms and legs toward the robot that the head top's column misses. No value when the blob has no
+// usable pixel (held tracks: no blob this frame).
+std::optional<double> PersonChain::nearest_body_distance(std::size_t c, std::size_t k, const Eigen::Vector3d& X,
+                                                         double body_radius) const noexcept {
+  const auto box = detected_blob_box(c, k);
+  if (!box) return std::nullopt;
+  const cv::Mat1b& fg = perception_[c].foreground();
+  const cv::Rect b = *box;
   const auto& cam = rig_.cameras[c];
   const Eigen::Matrix3d R = cam.T_robot_camera.linear();
   const Eigen::Vector3d o = cam.T_robot_camera.translation();
   const Eigen::Vector2d axis(X.x(), X.y());
-  const double rb = cfg_.body_nominal_radius_m;
+  const double rb = body_radius;
   constexpr double kLimbReach = 0.8;  // an arm's reach from the body axis: farther pixels are not this body
   double best = kInf;
   for (int y = b.y; y < b.y + b.height; y += 2) {
@@ -824,20 +896,27 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
           }
         }
         // Nominal: the body axis through the point, minus a typical body radius.
+        double nominal_radius = cfg_.body_nominal_radius_m;
+        if (!held && cfg_.nominal_from_bearings) {
+          if (const auto ax = bearing_axis(m, *sp)) {
+            nominal_point = ax->point;
+            nominal_radius = ax->radius;
+          }
+        }
         vision::PositionInterval axis = sp->region;
         axis.near =
             Eigen::Vector3d(nominal_point.x(), nominal_point.y(), std::min(cfg_.workspace.z_min_m, nominal_point.z()));
         axis.far = nominal_point;
         axis.nominal = nominal_point;
-        axis.radius = cfg_.body_nominal_radius_m;
+        axis.radius = nominal_radius;
         axis.near_radius = -1.0;
         if (auto dn = min_distance(axis, pose_)) {
           nominal = *dn;
           have_nominal = true;
         }
         if (!held && cfg_.nominal_from_blob) {
-          const auto n0 = nearest_body_distance(0, m.index0, sp->point);
-          const auto n1 = nearest_body_distance(1, m.index1, sp->point);
+          const auto n0 = nearest_body_distance(0, m.index0, nominal_point, nominal_radius);
+          const auto n1 = nearest_body_distance(1, m.index1, nominal_point, nominal_radius);
           if (n0 || n1) {
             nominal.lower_m = std::min(n0.value_or(kInf), n1.value_or(kInf));
             have_nominal = true;

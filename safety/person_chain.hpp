@@ -74,6 +74,20 @@ struct ChainConfig {
   // Stereo nominal from the blob's pixels put on the body around the triangulated axis (nearest_body_distance)
   // instead of the head top's column minus body_nominal_radius_m. Nominal only; the bound is unchanged.
   bool nominal_from_blob = true;
+  // Stereo nominal's body axis from the two blobs' bearings instead of the top pixels' triangulated point (nominal
+  // only). Seen from an upward camera every point of a vertical line has the same bearing, so each blob's mean
+  // bearing (over all its pixels) points at the body's axis from that camera, and the two bearings meet at it
+  // (vision::intersect_bearings). It averages thousands of pixels, where the top point rests on the few at the head
+  // top, which the two cameras segment differently (session 17: 0.2-0.3 m of depth error at 4.5 m from a pixel's
+  // worth). Used only where it lies inside the top points' stereo region, so a blob cut by the arm or merged with
+  // something in one view (its bearing off the body) falls back to the top point.
+  bool nominal_from_bearings = true;
+  // With the axis from the bearings, the nominal body radius is this fraction of the stature measured at the axis
+  // (the top pixels' rays at the axis's distance). Drillis-Contini proportions (Winter, Biomechanics and Motor
+  // Control of Human Movement, fig. 4.1): half the shoulder breadth 0.130 H, half the hip breadth 0.096 H, the toes
+  // about 0.114 H ahead of the ankle (three quarters of the foot length 0.152 H); their mean, the typical reach of
+  // a body toward a direction, is 0.113 H. Clamped to body_radius_m.
+  double nominal_radius_per_stature = 0.113;
   // One-camera NOMINAL of a track that never had a stereo fix: the ray of its top pixel is taken at this height
   // (the near side of the head top of a standing adult). ISO 3411 (via KAN's anthropometry guide, DIN 33402-2
   // based) gives a medium stature of 1.73 m with shoes (small 1.55 m, large 1.905 m); the head top's near side,
@@ -206,8 +220,20 @@ class PersonChain {
 
   void clear_result() noexcept;
   [[nodiscard]] bool scan_extreme(std::size_t c, const cv::Rect& box, Eigen::Vector2d& out) const noexcept;
-  [[nodiscard]] std::optional<double> nearest_body_distance(std::size_t c, std::size_t k,
-                                                            const Eigen::Vector3d& X) const noexcept;
+  [[nodiscard]] std::optional<cv::Rect> detected_blob_box(std::size_t c, std::size_t k) const noexcept;
+  [[nodiscard]] std::optional<double> nearest_body_distance(std::size_t c, std::size_t k, const Eigen::Vector3d& X,
+                                                            double body_radius) const noexcept;
+  // Mean horizontal bearing (unit, robot frame) of the rays of candidate k's blob pixels; none for a track without
+  // a blob this frame.
+  [[nodiscard]] std::optional<Eigen::Vector2d> blob_bearing(std::size_t c, std::size_t k) const noexcept;
+  struct BodyAxis {
+    Eigen::Vector3d point{0, 0, 0};  // on the body's vertical axis, at the stereo point's height
+    double radius = 0.0;             // nominal body radius from the measured stature
+  };
+  // The body axis of a measured pair from its blobs' bearings (ChainConfig::nominal_from_bearings), when the
+  // bearings meet inside the pair's stereo region.
+  [[nodiscard]] std::optional<BodyAxis> bearing_axis(const vision::StereoMatch& m,
+                                                     const vision::StereoPoint& sp) const noexcept;
   [[nodiscard]] TrackMemory* memory_for(std::size_t c, std::uint32_t id, bool create) noexcept;
   void build_candidates(std::size_t c) noexcept;
   void column_regions(const vision::PositionInterval& r, double body_radius, std::size_t max_columns) noexcept;

@@ -85,6 +85,19 @@ std::optional<double> pixel_angle_rad(const Kb4CameraD& model, const Eigen::Vect
   return std::max(radial, tangential);
 }
 
+std::optional<Eigen::Vector2d> intersect_bearings(const Eigen::Vector2d& o0, const Eigen::Vector2d& u0,
+                                                  const Eigen::Vector2d& o1, const Eigen::Vector2d& u1,
+                                                  double min_sin) {
+  // Cramer's rule on [u0 -u1] (s t)^T = o1 - o0; the determinant is sin of the angle between the bearings.
+  const double det = u1.x() * u0.y() - u0.x() * u1.y();
+  if (!(std::abs(det) >= min_sin)) return std::nullopt;
+  const Eigen::Vector2d r = o1 - o0;
+  const double s = (u1.x() * r.y() - r.x() * u1.y()) / det;
+  const double t = (u0.x() * r.y() - r.x() * u0.y()) / det;
+  if (!(s > 0.0) || !(t > 0.0)) return std::nullopt;
+  return Eigen::Vector2d(o0 + s * u0);
+}
+
 double point_to_segment(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
   const Eigen::Vector3d ab = b - a;
   const double l2 = ab.squaredNorm();

@@ -163,6 +163,14 @@ void build_view_evidence(const cv::Mat1b& foreground, const cv::Mat1b& robot, co
                                               const cv::Mat1i& explained_integral, const CarveParams& params,
                                               std::span<PositionInterval> out);
 
+// Where two horizontal bearing lines meet: o0 + s u0 = o1 + t u1 in the floor plane (u0, u1 unit). With upward
+// cameras every point of a vertical line has the same bearing from a camera, so the bearings of a body's axis from
+// the two cameras meet at the axis, whatever height each camera's pixels lie at. No value when the bearings are
+// within asin(min_sin) of parallel, or meet behind either camera (s or t not positive).
+[[nodiscard]] std::optional<Eigen::Vector2d> intersect_bearings(const Eigen::Vector2d& o0, const Eigen::Vector2d& u0,
+                                                                const Eigen::Vector2d& o1, const Eigen::Vector2d& u1,
+                                                                double min_sin);
+
 // Distance from a point to the segment a–b (shared helper for capsule geometry in vision/).
 [[nodiscard]] double point_to_segment(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b);
 

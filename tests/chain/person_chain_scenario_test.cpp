@@ -3,6 +3,7 @@
 // calibration the simulator reports and the arm's joint angles.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <memory>
@@ -195,6 +196,41 @@ TEST(PersonChainScenario, ARunningPersonsLowerBoundCoversTheFrontFoot) {
   ASSERT_GT(running, 60);
   EXPECT_GE(reported, running - 3);  // a track is confirmed on its second detection
   ::testing::Test::RecordProperty("worst_overestimate_m", std::to_string(worst));
+}
+
+// A person standing about 3.6 m from the robot (tests/chain/data/chain_stand_far.toml), off the baseline's
+// direction: one pixel of disparity there moves the top points' triangulated depth by about 0.2 m, more than issue
+// 4's tolerance of max(0.10 m, 5 %). The stereo nominal's body axis comes from the two blobs' bearings
+// (ChainConfig::nominal_from_bearings), and the issue's target holds: at least 95 % of the located instances
+// within 0.5-5 m have |nominal - exact distance| within the tolerance (session 17: with the top points' axis,
+// 0.775 of them; with the bearings, all).
+TEST(PersonChainScenario, AFarStandingPersonsNominalIsWithinTheTarget) {
+  ScenarioRun run;
+  ASSERT_NO_FATAL_FAILURE(
+      open_run(std::string(SAFETYD_SOURCE_DIR) + "/tests/chain/data/chain_stand_far.toml", true, run));
+  auto& [sim_ptr, chain, out, truth] = run;
+  sim::Simulator& sim = *sim_ptr;
+  int scored = 0, located = 0, within = 0;
+  for (std::int64_t f = 0; f < sim.frame_count(); ++f) {
+    sim.render(f, out, truth);
+    ASSERT_TRUE(chain->process(out[0].image, truth.timestamp, out[1].image, truth.timestamp, truth.joint_rad))
+        << "frame " << f;
+    if (truth.people.empty()) continue;
+    const double d = truth.people[0].min_distance_m;
+    if (!(d >= 0.5 && d <= 5.0)) continue;
+    ++scored;
+    const PersonEstimate* best = nullptr;
+    for (const auto& p : chain->result().persons)
+      if (eval::true_person_of(p, out) == 1 && (best == nullptr || p.distance.lower_m < best->distance.lower_m))
+        best = &p;
+    if (best == nullptr) continue;
+    ++located;
+    EXPECT_LE(best->distance.lower_m, d) << "frame " << f;
+    if (std::abs(best->distance.nominal_m - d) <= std::max(0.10, 0.05 * d)) ++within;
+  }
+  ASSERT_GT(scored, 60);
+  EXPECT_GE(located, scored - 3);  // a track is confirmed on its second detection
+  EXPECT_GE(within, static_cast<int>(std::ceil(0.95 * located))) << within << " of " << located;
 }
 
 }  // namespace

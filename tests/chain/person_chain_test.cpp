@@ -479,6 +479,14 @@ TEST(PersonChain, CreateRefusesBadConfigAndCalibration) {
   c = PersonChain::create(rig, stride);
   ASSERT_FALSE(c);
   EXPECT_EQ(c.error(), ChainErrc::kBadConfig);
+  // A nominal radius per stature that is negative or NaN (or more than half the stature: wider than any body).
+  for (const double k : {-0.01, 0.51, std::numeric_limits<double>::quiet_NaN()}) {
+    ChainConfig nominal;
+    nominal.nominal_radius_per_stature = k;
+    c = PersonChain::create(rig, nominal);
+    ASSERT_FALSE(c) << k;
+    EXPECT_EQ(c.error(), ChainErrc::kBadConfig);
+  }
   // A camera inside the arm's column.
   vision::StereoRig inside = rig;
   inside.cameras[0].T_robot_camera = Eigen::Translation3d(0.0, 0.0, 1.0) * Eigen::Isometry3d::Identity();

@@ -513,5 +513,54 @@ TEST(StereoGeometry, HotPathDoesNotAllocate) {
   EXPECT_GT(sum, 0.0);
 }
 
+// Every point of a vertical line has the same bearing from a camera, so the bearings of two different heights of
+// one body axis (e.g. a head top in one view, a knee in the other) meet at the axis. Truth: points on verticals
+// around the rig projected through the camera model (camera 1 tilted, so rays are not vertical-symmetric), then
+// the pixels' rays' horizontal directions.
+TEST(IntersectBearings, TwoHeightsOfOneVerticalMeetAtItsFootprint) {
+  const StereoRig rig = test::test_rig();
+  int tested = 0;
+  for (double range : {0.8, 2.0, 3.5, 5.0}) {
+    for (int az = 0; az < 12; ++az) {
+      const double a = (az * 30.0 + 11.0) * kDeg;
+      const Eigen::Vector2d P(range * std::cos(a), range * std::sin(a));
+      const auto px0 = project(rig, 0, Eigen::Vector3d(P.x(), P.y(), 1.7));
+      const auto px1 = project(rig, 1, Eigen::Vector3d(P.x(), P.y(), 0.6));
+      ASSERT_TRUE(px0 && px1) << P.transpose();
+      const auto r0 = pixel_ray(rig.cameras[0], *px0);
+      const auto r1 = pixel_ray(rig.cameras[1], *px1);
+      ASSERT_TRUE(r0 && r1);
+      const Eigen::Vector2d u0 = r0->dir.head<2>().normalized(), u1 = r1->dir.head<2>().normalized();
+      const auto q = intersect_bearings(r0->origin.head<2>(), u0, r1->origin.head<2>(), u1, 0.01);
+      // Along the baseline (azimuth near 0 or 180 degrees) the bearings are near parallel: refused, never wrong.
+      const double sin_angle = std::abs(u0.x() * u1.y() - u0.y() * u1.x());
+      if (sin_angle < 0.01) {
+        EXPECT_FALSE(q) << P.transpose();
+        continue;
+      }
+      ASSERT_TRUE(q) << P.transpose();
+      EXPECT_NEAR((*q - P).norm(), 0.0, 1e-6) << P.transpose();
+      ++tested;
+    }
+  }
+  EXPECT_GT(tested, 40);
+}
+
+TEST(IntersectBearings, RefusesParallelBearingsAndAMeetingBehindACamera) {
+  const Eigen::Vector2d o0(0.2, 0.0), o1(-0.2, 0.0);
+  // Parallel (a point at infinity), and exactly along the baseline.
+  EXPECT_FALSE(intersect_bearings(o0, Eigen::Vector2d(0, 1), o1, Eigen::Vector2d(0, 1), 0.01));
+  EXPECT_FALSE(intersect_bearings(o0, Eigen::Vector2d(1, 0), o1, Eigen::Vector2d(1, 0), 0.01));
+  // Lines that meet at (0, -1), behind both cameras looking toward +y.
+  const Eigen::Vector2d u0 = Eigen::Vector2d(0.2, 1.0).normalized(), u1 = Eigen::Vector2d(-0.2, 1.0).normalized();
+  EXPECT_FALSE(intersect_bearings(o0, u0, o1, u1, 0.01));
+  // The same lines, looking toward -y: they meet in front, at (0, -1).
+  const auto q = intersect_bearings(o0, -u0, o1, -u1, 0.01);
+  ASSERT_TRUE(q);
+  EXPECT_NEAR((*q - Eigen::Vector2d(0, -1)).norm(), 0.0, 1e-12);
+  // A NaN bearing is refused, not passed on.
+  EXPECT_FALSE(intersect_bearings(o0, Eigen::Vector2d(std::nan(""), 0.0), o1, u1, 0.01));
+}
+
 }  // namespace
 }  // namespace safetyd::vision

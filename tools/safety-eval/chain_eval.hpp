@@ -45,7 +45,8 @@ struct ScenarioChain {
 // `second_mode` overrides BackgroundParams::second_mode_* where set (`--second-mode-step/-recent`, experiments).
 inline Expected<ScenarioChain, std::string> open_scenario_chain(const std::string& path, bool carve = false,
                                                                 bool nominal_prior = false,
-                                                                SecondModeOption second_mode = {}) {
+                                                                SecondModeOption second_mode = {},
+                                                                bool top_point_axis = false) {
   auto spec = config::load_scenario(path);
   if (!spec) return unexpected(spec.error().to_string());
   auto simr = sim::Simulator::create(*spec);
@@ -55,6 +56,7 @@ inline Expected<ScenarioChain, std::string> open_scenario_chain(const std::strin
   safety::ChainConfig cc = chain_config_for(*spec);
   cc.carve_single_camera = carve;
   cc.nominal_prior = nominal_prior;
+  cc.nominal_from_bearings = !top_point_axis;
   apply_second_mode(cc.perception, second_mode);
   auto chainr = safety::PersonChain::create(sc.sim->rig(), cc);
   if (!chainr) return unexpected(std::string("chain: ") + safety::to_string(chainr.error()));

@@ -71,6 +71,7 @@ struct DistanceOptions {
   bool no_reference = false;
   int reference_frames = 60;
   bool nominal_prior = false;
+  bool top_point_axis = false;
   SecondModeOption second_mode;  // experiment: BackgroundParams::second_mode_*; -1 = the product default
 };
 
@@ -127,7 +128,7 @@ int fail(const std::string& msg) {
 }
 
 int run_distance(const DistanceOptions& o) {
-  auto opened = open_scenario_chain(o.scenario, o.carve, o.nominal_prior, o.second_mode);
+  auto opened = open_scenario_chain(o.scenario, o.carve, o.nominal_prior, o.second_mode, o.top_point_axis);
   if (!opened) return fail(opened.error());
   const sim::ScenarioSpec* spec = &opened->spec;
   sim::Simulator& sim = *opened->sim;
@@ -393,6 +394,9 @@ void register_distance(CLI::App& app, int& exit_code) {
   cmd->add_flag("--no-reference", opts->no_reference, "no commissioning reference (the models start from frame 0)");
   cmd->add_option("--reference-frames", opts->reference_frames, "empty-room frames recorded into the reference")
       ->check(CLI::Range(2, 600));
+  cmd->add_flag("--top-point-axis", opts->top_point_axis,
+                "experiment: stereo nominal's body axis at the top points' triangulated point, not from the blobs' "
+                "bearings (ChainConfig::nominal_from_bearings off)");
   cmd->add_flag("--nominal-prior", opts->nominal_prior,
                 "one-camera nominal of never-fixed tracks from the anthropometric prior height (off in the product)");
   add_second_mode_option(cmd, opts->second_mode);
