@@ -254,26 +254,33 @@ std::optional<cv::Rect> PersonChain::detected_blob_box(std::size_t c, std::size_
   return blobs[static_cast<std::size_t>(tr.blob)].box & cv::Rect(0, 0, fg.cols, fg.rows);
 }
 
-std::optional<Eigen::Vector2d> PersonChain::blob_bearing(std::size_t c, std::size_t k) const noexcept {
+template <typename F>
+bool PersonChain::for_each_blob_ray(std::size_t c, std::size_t k, F&& f) const noexcept {
   const auto box = detected_blob_box(c, k);
-  if (!box) return std::nullopt;
+  if (!box) return false;
   const cv::Mat1b& fg = perception_[c].foreground();
   const cv::Rect b = *box;
   const auto& cam = rig_.cameras[c];
   const Eigen::Matrix3d R = cam.T_robot_camera.linear();
-  Eigen::Vector2d sum(0, 0);
-  // Every 2nd row and column, as nearest_body_distance: a person's blob still gives hundreds of votes.
   for (int y = b.y; y < b.y + b.height; y += 2) {
     const std::uint8_t* row = fg.ptr<std::uint8_t>(y);
     for (int x = b.x; x < b.x + b.width; x += 2) {
       if (row[x] != 255) continue;
       const auto dc = cam.model.unproject(Eigen::Vector2d(static_cast<double>(x), static_cast<double>(y)));
-      if (!dc) continue;
-      const Eigen::Vector2d h = (R * *dc).head<2>();
-      const double n = h.norm();
-      if (n > 1e-9) sum += h / n;  // unit votes: a pixel near the zenith has no bearing to speak of
+      if (dc) f(Eigen::Vector3d(R * *dc));
     }
   }
+  return true;
+}
+
+std::optional<Eigen::Vector2d> PersonChain::blob_bearing(std::size_t c, std::size_t k) const noexcept {
+  Eigen::Vector2d sum(0, 0);
+  const bool have = for_each_blob_ray(c, k, [&](const Eigen::Vector3d& d) {
+    const Eigen::Vector2d h = d.head<2>();
+    const double n = h.norm();
+    if (n > 1e-9) sum += h / n;  // unit votes: a pixel near the zenith has no bearing to speak of
+  });
+  if (!have) return std::nullopt;
   const double n = sum.norm();
   if (!(n > 1e-9)) return std::nullopt;
   return Eigen::Vector2d(sum / n);
@@ -324,38 +331,25 @@ std::optional<PersonChain::BodyAxis> PersonChain::bearing_axis(const vision::Ste
 // usable pixel (held tracks: no blob this frame).
 std::optional<double> PersonChain::nearest_body_distance(std::size_t c, std::size_t k, const Eigen::Vector3d& X,
                                                          double body_radius) const noexcept {
-  const auto box = detected_blob_box(c, k);
-  if (!box) return std::nullopt;
-  const cv::Mat1b& fg = perception_[c].foreground();
-  const cv::Rect b = *box;
-  const auto& cam = rig_.cameras[c];
-  const Eigen::Matrix3d R = cam.T_robot_camera.linear();
-  const Eigen::Vector3d o = cam.T_robot_camera.translation();
+  const Eigen::Vector3d o = rig_.cameras[c].T_robot_camera.translation();
   const Eigen::Vector2d axis(X.x(), X.y());
   const double rb = body_radius;
   constexpr double kLimbReach = 0.8;  // an arm's reach from the body axis: farther pixels are not this body
   double best = kInf;
-  for (int y = b.y; y < b.y + b.height; y += 2) {
-    const std::uint8_t* row = fg.ptr<std::uint8_t>(y);
-    for (int x = b.x; x < b.x + b.width; x += 2) {
-      if (row[x] != 255) continue;
-      const auto dc = cam.model.unproject(Eigen::Vector2d(static_cast<double>(x), static_cast<double>(y)));
-      if (!dc) continue;
-      const Eigen::Vector3d d = R * *dc;
-      const Eigen::Vector2d dxy = d.head<2>();
-      const double a = dxy.squaredNorm();
-      if (a < 1e-12) continue;
-      const Eigen::Vector2d w = o.head<2>() - axis;
-      const double bq = w.dot(dxy);
-      const double disc = bq * bq - a * (w.squaredNorm() - rb * rb);
-      double t = disc >= 0.0 ? (-bq - std::sqrt(disc)) / a : -bq / a;  // enters the cylinder, or passes closest
-      if (!(t > 0.0)) continue;
-      const Eigen::Vector3d P = o + t * d;
-      if ((P.head<2>() - axis).norm() > kLimbReach || P.z() < cfg_.workspace.z_min_m || P.z() > cfg_.workspace.z_max_m)
-        continue;
-      best = std::min(best, point_robot_distance(P, pose_));
-    }
-  }
+  (void)for_each_blob_ray(c, k, [&](const Eigen::Vector3d& d) {
+    const Eigen::Vector2d dxy = d.head<2>();
+    const double a = dxy.squaredNorm();
+    if (a < 1e-12) return;
+    const Eigen::Vector2d w = o.head<2>() - axis;
+    const double bq = w.dot(dxy);
+    const double disc = bq * bq - a * (w.squaredNorm() - rb * rb);
+    const double t = disc >= 0.0 ? (-bq - std::sqrt(disc)) / a : -bq / a;  // enters the cylinder, or passes closest
+    if (!(t > 0.0)) return;
+    const Eigen::Vector3d P = o + t * d;
+    if ((P.head<2>() - axis).norm() > kLimbReach || P.z() < cfg_.workspace.z_min_m || P.z() > cfg_.workspace.z_max_m)
+      return;
+    best = std::min(best, point_robot_distance(P, pose_));
+  });
   if (!std::isfinite(best)) return std::nullopt;
   return best;
 }

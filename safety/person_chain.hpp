@@ -221,6 +221,10 @@ class PersonChain {
   void clear_result() noexcept;
   [[nodiscard]] bool scan_extreme(std::size_t c, const cv::Rect& box, Eigen::Vector2d& out) const noexcept;
   [[nodiscard]] std::optional<cv::Rect> detected_blob_box(std::size_t c, std::size_t k) const noexcept;
+  // Calls f(d) with the robot-frame ray direction of every second row's and column's foreground pixel of candidate
+  // k's blob; false when it has no blob this frame (detected_blob_box).
+  template <typename F>
+  bool for_each_blob_ray(std::size_t c, std::size_t k, F&& f) const noexcept;
   [[nodiscard]] std::optional<double> nearest_body_distance(std::size_t c, std::size_t k, const Eigen::Vector3d& X,
                                                             double body_radius) const noexcept;
   // Mean horizontal bearing (unit, robot frame) of the rays of candidate k's blob pixels; none for a track without

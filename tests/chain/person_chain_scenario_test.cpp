@@ -45,6 +45,17 @@ void open_run(const std::string& file, bool reference, ScenarioRun& run) {
   run.sim->allocate(run.out, run.truth);
 }
 
+// The chain's estimate associated with true person k (0-based) that the monitor acts on: the lowest lower bound
+// among those whose pixels lie on that person (as safety-eval distance scores it); null when there is none.
+const PersonEstimate* best_for(const ChainResult& r, const std::array<sim::RenderedCamera, 2>& out, std::size_t k) {
+  const PersonEstimate* best = nullptr;
+  for (const auto& p : r.persons)
+    if (eval::true_person_of(p, out) == static_cast<int>(k + 1) &&
+        (best == nullptr || p.distance.lower_m < best->distance.lower_m))
+      best = &p;
+  return best;
+}
+
 TEST(PersonChainScenario, LowerBoundNeverAboveTruthAndThePersonIsLocated) {
   ScenarioRun run;
   ASSERT_NO_FATAL_FAILURE(
@@ -60,11 +71,7 @@ TEST(PersonChainScenario, LowerBoundNeverAboveTruthAndThePersonIsLocated) {
     const ChainResult& r = chain->result();
     for (std::size_t k = 0; k < truth.people.size(); ++k) {
       const sim::PersonTruth& tp = truth.people[k];
-      const PersonEstimate* best = nullptr;
-      for (const auto& p : r.persons)
-        if (eval::true_person_of(p, out) == static_cast<int>(k + 1) &&
-            (best == nullptr || p.distance.lower_m < best->distance.lower_m))
-          best = &p;
+      const PersonEstimate* best = best_for(r, out, k);
       if (best != nullptr) {
         ++tracked;
         if (best->input.cameras == 2) ++stereo;
@@ -100,10 +107,7 @@ TEST(PersonChainScenario, PersonPresentFromTheFirstFrameIsFoundWithTheReference)
     ASSERT_EQ(truth.people.size(), 1u);
     if (f < 2) continue;  // a track is confirmed on its second detection
     ++frames;
-    const PersonEstimate* best = nullptr;
-    for (const auto& p : chain->result().persons)
-      if (eval::true_person_of(p, out) == 1 && (best == nullptr || p.distance.lower_m < best->distance.lower_m))
-        best = &p;
+    const PersonEstimate* best = best_for(chain->result(), out, 0);
     if (best == nullptr) continue;
     ++located;
     EXPECT_LE(best->distance.lower_m, truth.people[0].min_distance_m + 0.15) << "frame " << f;
@@ -219,10 +223,7 @@ TEST(PersonChainScenario, AFarStandingPersonsNominalIsWithinTheTarget) {
     const double d = truth.people[0].min_distance_m;
     if (!(d >= 0.5 && d <= 5.0)) continue;
     ++scored;
-    const PersonEstimate* best = nullptr;
-    for (const auto& p : chain->result().persons)
-      if (eval::true_person_of(p, out) == 1 && (best == nullptr || p.distance.lower_m < best->distance.lower_m))
-        best = &p;
+    const PersonEstimate* best = best_for(chain->result(), out, 0);
     if (best == nullptr) continue;
     ++located;
     EXPECT_LE(best->distance.lower_m, d) << "frame " << f;
