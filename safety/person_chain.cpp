@@ -316,11 +316,17 @@ std::optional<PersonChain::BodyAxis> PersonChain::bearing_axis(const vision::Ste
     ++hn;
   }
   if (hn == 0) return std::nullopt;
-  const double stature = std::clamp(h / hn, cfg_.min_top_height_m, cfg_.workspace.z_max_m);
   BodyAxis ax;
   ax.point = Eigen::Vector3d(P->x(), P->y(), sp.point.z());
-  ax.radius = std::min(cfg_.nominal_radius_per_stature * stature, cfg_.body_radius_m);
+  ax.radius = stature_radius(h / hn);
   return ax;
+}
+
+double PersonChain::stature_radius(double h) const noexcept {
+  // valid() does not order min_top_height_m against z_max_m: clamp's bounds are ordered here.
+  const double hi = cfg_.workspace.z_max_m;
+  const double stature = std::clamp(h, std::min(cfg_.min_top_height_m, hi), hi);
+  return std::min(cfg_.nominal_radius_per_stature * stature, cfg_.body_radius_m);
 }
 
 // Nominal distance of a body whose axis passes through the stereo point X: every foreground pixel of the
@@ -597,6 +603,7 @@ bool PersonChain::single_regions(std::size_t c, std::size_t k, MonoTime t, bool&
   //  - last fix: fixes without a usable height: the ray point nearest the last stereo point.
   //  - prior (only with ChainConfig::nominal_prior): never fixed: the ray at prior_top_height_m.
   // The point is the kept stretch's point nearest to the target, so it always lies inside the bound's region.
+  // Its body radius is the stereo nominal's: nominal_radius_per_stature times the height (where there is one).
   single_nominal_source_ = NominalSource::kNearEnd;
   single_nominal_height_ = 0.0;
   bool have_target = false;
@@ -647,7 +654,7 @@ bool PersonChain::single_regions(std::size_t c, std::size_t k, MonoTime t, bool&
     axis.near = Eigen::Vector3d(best.x(), best.y(), std::min(cfg_.workspace.z_min_m, best.z()));
     axis.far = best;
     axis.nominal = best;
-    axis.radius = cfg_.body_nominal_radius_m;
+    axis.radius = src == NominalSource::kLastFix ? cfg_.body_nominal_radius_m : stature_radius(h);
     axis.near_radius = -1.0;
     if (auto dn = min_distance(axis, pose_)) {
       single_nominal_ = *dn;

@@ -52,7 +52,8 @@ struct ChainConfig {
   // side): the body hangs below it to the floor within this radius of its vertical. Conservative value: toes reach
   // 0.192 m, the torso 0.195 m sideways from the body axis of a 1.75 m person (sim/person_model.hpp).
   double body_radius_m = 0.22;
-  // Radius of a typical body (torso front 0.12 m, side 0.195 m, toes 0.192 m) for the nominal estimate only.
+  // Radius of a typical body (torso front 0.12 m, side 0.195 m, toes 0.192 m) for the nominal estimate only, where
+  // no stature is known (a top-point axis, a last fix); with one, nominal_radius_per_stature applies.
   double body_nominal_radius_m = 0.15;
   // Reach of a foot from the body's vertical at floor level during a stride: the lower bound also covers a sphere
   // of this radius (plus the column's own uncertainty) centred on the floor under every column. A leg swings about
@@ -86,7 +87,8 @@ struct ChainConfig {
   // (the top pixels' rays at the axis's distance). Drillis-Contini proportions (Winter, Biomechanics and Motor
   // Control of Human Movement, fig. 4.1): half the shoulder breadth 0.130 H, half the hip breadth 0.096 H, the toes
   // about 0.114 H ahead of the ankle (three quarters of the foot length 0.152 H); their mean, the typical reach of
-  // a body toward a direction, is 0.113 H. Clamped to body_radius_m.
+  // a body toward a direction, is 0.113 H. Clamped to body_radius_m. The one-camera nominal at a track's learnt
+  // height (NominalSource::kFixedHeight) uses it with that height.
   double nominal_radius_per_stature = 0.113;
   // One-camera NOMINAL of a track that never had a stereo fix: the ray of its top pixel is taken at this height
   // (the near side of the head top of a standing adult). ISO 3411 (via KAN's anthropometry guide, DIN 33402-2
@@ -238,6 +240,8 @@ class PersonChain {
   // bearings meet inside the pair's stereo region.
   [[nodiscard]] std::optional<BodyAxis> bearing_axis(const vision::StereoMatch& m,
                                                      const vision::StereoPoint& sp) const noexcept;
+  // Nominal body radius of a person whose head top is at height h (ChainConfig::nominal_radius_per_stature).
+  [[nodiscard]] double stature_radius(double h) const noexcept;
   [[nodiscard]] TrackMemory* memory_for(std::size_t c, std::uint32_t id, bool create) noexcept;
   void build_candidates(std::size_t c) noexcept;
   void column_regions(const vision::PositionInterval& r, double body_radius, std::size_t max_columns) noexcept;
