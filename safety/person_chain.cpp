@@ -844,6 +844,7 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
     bool have_nominal = false;
     NominalSource source = NominalSource::kStereo;
     double nominal_height = 0.0;
+    bool live_single = false;  // the nominal is the measured camera's one-camera nominal (one pixel held)
     Eigen::Vector3d stereo_point(0, 0, 0);
     if (!m.parallel) {
       auto sp = vision::triangulate(rig_, {a.px, b.px}, {a.noise, b.noise}, cfg_.match.triangulation);
@@ -883,9 +884,18 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
         } else if (held0 != held1) {
           bool clamped = false;
           (void)single_regions(held0 ? 1 : 0, held0 ? m.index1 : m.index0, t, clamped);
+          // The measured camera's ray at its track's learnt height follows the person; the last stereo point
+          // does not (covered_camera: a person walking on while camera 0 is covered, last fix +0.12 m).
+          if (have_single_nominal_ && single_nominal_source_ == NominalSource::kFixedHeight) {
+            live_single = true;
+            nominal = single_nominal_;
+            have_nominal = true;
+            source = single_nominal_source_;
+            nominal_height = single_nominal_height_;
+          }
         }
         Eigen::Vector3d nominal_point = sp->point;
-        if (held) {
+        if (held && !live_single) {
           const TrackMemory* m0 = memory_for(0, static_cast<std::uint32_t>(a.id), false);
           const TrackMemory* m1 = memory_for(1, static_cast<std::uint32_t>(b.id), false);
           const TrackMemory* pm = nullptr;
@@ -911,9 +921,11 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
         axis.nominal = nominal_point;
         axis.radius = nominal_radius;
         axis.near_radius = -1.0;
-        if (auto dn = min_distance(axis, pose_)) {
-          nominal = *dn;
-          have_nominal = true;
+        if (!live_single) {
+          if (auto dn = min_distance(axis, pose_)) {
+            nominal = *dn;
+            have_nominal = true;
+          }
         }
         if (!held && cfg_.nominal_from_blob) {
           const auto n0 = nearest_body_distance(0, m.index0, nominal_point, nominal_radius);

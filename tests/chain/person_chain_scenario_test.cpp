@@ -234,5 +234,43 @@ TEST(PersonChainScenario, AFarStandingPersonsNominalIsWithinTheTarget) {
   EXPECT_GE(within, static_cast<int>(std::ceil(0.95 * located))) << within << " of " << located;
 }
 
+// A person stands about 1.6 m from the robot in view of both cameras (tests/chain/data/chain_cover_stand.toml: the
+// track's stereo fixes learn its head top's height), then camera 0 is covered at 3.0 s and the person walks slowly
+// to about 1.1 m and stands. While camera 0's track is held (its pixel carried) and then lost, the nominal comes
+// from camera 1's live top pixel at the learnt height (NominalSource::kFixedHeight), which follows the person; the
+// last stereo point would not (session 18: with it as the held pair's nominal, 0.68 of these instances were within
+// issue 4's tolerance max(0.10 m, 5 %), +0.30 m while walking; with the live camera's ray, 0.93). The lower bound
+// stays at or below the simulator's exact distance throughout.
+TEST(PersonChainScenario, AfterOneCameraIsCoveredTheNominalFollowsTheOtherCamerasRay) {
+  ScenarioRun run;
+  ASSERT_NO_FATAL_FAILURE(
+      open_run(std::string(SAFETYD_SOURCE_DIR) + "/tests/chain/data/chain_cover_stand.toml", true, run));
+  auto& [sim_ptr, chain, out, truth] = run;
+  sim::Simulator& sim = *sim_ptr;
+  const double cover_s = 3.0;  // the scene's camera_fault start
+  int scored = 0, located = 0, within = 0, last_fix = 0;
+  for (std::int64_t f = 0; f < sim.frame_count(); ++f) {
+    sim.render(f, out, truth);
+    ASSERT_TRUE(chain->process(out[0].image, truth.timestamp, out[1].image, truth.timestamp, truth.joint_rad))
+        << "frame " << f;
+    if (truth.people.empty()) continue;
+    const double d = truth.people[0].min_distance_m;
+    const PersonEstimate* best = best_for(chain->result(), out, 0);
+    if (best != nullptr) {
+      EXPECT_LE(best->distance.lower_m, d) << "frame " << f;
+    }
+    if (truth.timestamp.seconds() < cover_s || !(d >= 0.5 && d <= 5.0)) continue;
+    ++scored;
+    if (best == nullptr) continue;
+    ++located;
+    if (best->nominal_source == NominalSource::kLastFix) ++last_fix;
+    if (std::abs(best->distance.nominal_m - d) <= std::max(0.10, 0.05 * d)) ++within;
+  }
+  ASSERT_GT(scored, 60);
+  EXPECT_EQ(located, scored);
+  EXPECT_EQ(last_fix, 0);
+  EXPECT_GE(within, static_cast<int>(std::ceil(0.90 * located))) << within << " of " << located;
+}
+
 }  // namespace
 }  // namespace safetyd::safety
