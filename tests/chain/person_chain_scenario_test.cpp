@@ -45,6 +45,18 @@ void open_run(const std::string& file, bool reference, ScenarioRun& run) {
   run.sim->allocate(run.out, run.truth);
 }
 
+// Renders frame f and runs the chain on it.
+::testing::AssertionResult step(ScenarioRun& run, std::int64_t f) {
+  run.sim->render(f, run.out, run.truth);
+  if (!run.chain->process(run.out[0].image, run.truth.timestamp, run.out[1].image, run.truth.timestamp,
+                          run.truth.joint_rad))
+    return ::testing::AssertionFailure() << "chain failed at frame " << f;
+  return ::testing::AssertionSuccess();
+}
+
+// Issue 4's target for one instance: |nominal - exact distance| <= max(0.10 m, 5 % of the distance).
+bool within_target(double nominal_m, double d) { return std::abs(nominal_m - d) <= std::max(0.10, 0.05 * d); }
+
 // The chain's estimate associated with true person k (0-based) that the monitor acts on: the lowest lower bound
 // among those whose pixels lie on that person (as safety-eval distance scores it); null when there is none.
 const PersonEstimate* best_for(const ChainResult& r, const std::array<sim::RenderedCamera, 2>& out, std::size_t k) {
@@ -65,9 +77,7 @@ TEST(PersonChainScenario, LowerBoundNeverAboveTruthAndThePersonIsLocated) {
   const double warmup_s = 1.0;  // the person enters at 0.5 s; tracks are confirmed within a few frames
   int visible = 0, located = 0, tracked = 0, stereo = 0;
   for (std::int64_t f = 0; f < sim.frame_count(); ++f) {
-    sim.render(f, out, truth);
-    ASSERT_TRUE(chain->process(out[0].image, truth.timestamp, out[1].image, truth.timestamp, truth.joint_rad))
-        << "frame " << f;
+    ASSERT_TRUE(step(run, f));
     const ChainResult& r = chain->result();
     for (std::size_t k = 0; k < truth.people.size(); ++k) {
       const sim::PersonTruth& tp = truth.people[k];
@@ -98,12 +108,10 @@ TEST(PersonChainScenario, PersonPresentFromTheFirstFrameIsFoundWithTheReference)
   ASSERT_NO_FATAL_FAILURE(
       open_run(std::string(SAFETYD_SOURCE_DIR) + "/config/scenarios/present_at_start.toml", true, run));
   auto& [sim_ptr, chain, out, truth] = run;
-  sim::Simulator& sim = *sim_ptr;
   int frames = 0, located = 0;
   // The person stands still at the first waypoint for 12 s; 3 s are enough to show they are never lost.
   for (std::int64_t f = 0; f < 90; ++f) {
-    sim.render(f, out, truth);
-    ASSERT_TRUE(chain->process(out[0].image, truth.timestamp, out[1].image, truth.timestamp, truth.joint_rad));
+    ASSERT_TRUE(step(run, f));
     ASSERT_EQ(truth.people.size(), 1u);
     if (f < 2) continue;  // a track is confirmed on its second detection
     ++frames;
@@ -127,9 +135,7 @@ void expect_standing_lower_bound(const std::string& name) {
   int standing = 0, located = 0;
   double worst = -1.0;
   for (std::int64_t f = 0; f < sim.frame_count(); ++f) {
-    sim.render(f, out, truth);
-    ASSERT_TRUE(chain->process(out[0].image, truth.timestamp, out[1].image, truth.timestamp, truth.joint_rad))
-        << "frame " << f;
+    ASSERT_TRUE(step(run, f));
     if (truth.people.empty()) {
       have_last = false;
       continue;
@@ -183,9 +189,7 @@ TEST(PersonChainScenario, ARunningPersonsLowerBoundCoversTheFrontFoot) {
   int running = 0, reported = 0;
   double worst = -std::numeric_limits<double>::infinity();
   for (std::int64_t f = 0; f < sim.frame_count(); ++f) {
-    sim.render(f, out, truth);
-    ASSERT_TRUE(chain->process(out[0].image, truth.timestamp, out[1].image, truth.timestamp, truth.joint_rad))
-        << "frame " << f;
+    ASSERT_TRUE(step(run, f));
     if (truth.people.empty()) continue;
     const sim::PersonTruth& tp = truth.people[0];
     if (std::max(tp.visible_pixels[0], tp.visible_pixels[1]) < 200) continue;
@@ -216,9 +220,7 @@ TEST(PersonChainScenario, AFarStandingPersonsNominalIsWithinTheTarget) {
   sim::Simulator& sim = *sim_ptr;
   int scored = 0, located = 0, within = 0;
   for (std::int64_t f = 0; f < sim.frame_count(); ++f) {
-    sim.render(f, out, truth);
-    ASSERT_TRUE(chain->process(out[0].image, truth.timestamp, out[1].image, truth.timestamp, truth.joint_rad))
-        << "frame " << f;
+    ASSERT_TRUE(step(run, f));
     if (truth.people.empty()) continue;
     const double d = truth.people[0].min_distance_m;
     if (!(d >= 0.5 && d <= 5.0)) continue;
@@ -227,7 +229,7 @@ TEST(PersonChainScenario, AFarStandingPersonsNominalIsWithinTheTarget) {
     if (best == nullptr) continue;
     ++located;
     EXPECT_LE(best->distance.lower_m, d) << "frame " << f;
-    if (std::abs(best->distance.nominal_m - d) <= std::max(0.10, 0.05 * d)) ++within;
+    if (within_target(best->distance.nominal_m, d)) ++within;
   }
   ASSERT_GT(scored, 60);
   EXPECT_GE(located, scored - 3);  // a track is confirmed on its second detection
@@ -250,9 +252,7 @@ TEST(PersonChainScenario, AfterOneCameraIsCoveredTheNominalFollowsTheOtherCamera
   const double cover_s = 3.0;  // the scene's camera_fault start
   int scored = 0, located = 0, within = 0, last_fix = 0;
   for (std::int64_t f = 0; f < sim.frame_count(); ++f) {
-    sim.render(f, out, truth);
-    ASSERT_TRUE(chain->process(out[0].image, truth.timestamp, out[1].image, truth.timestamp, truth.joint_rad))
-        << "frame " << f;
+    ASSERT_TRUE(step(run, f));
     if (truth.people.empty()) continue;
     const double d = truth.people[0].min_distance_m;
     const PersonEstimate* best = best_for(chain->result(), out, 0);
@@ -264,7 +264,7 @@ TEST(PersonChainScenario, AfterOneCameraIsCoveredTheNominalFollowsTheOtherCamera
     if (best == nullptr) continue;
     ++located;
     if (best->nominal_source == NominalSource::kLastFix) ++last_fix;
-    if (std::abs(best->distance.nominal_m - d) <= std::max(0.10, 0.05 * d)) ++within;
+    if (within_target(best->distance.nominal_m, d)) ++within;
   }
   ASSERT_GT(scored, 60);
   EXPECT_EQ(located, scored);
