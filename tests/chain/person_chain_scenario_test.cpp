@@ -240,8 +240,8 @@ TEST(PersonChainScenario, AFarStandingPersonsNominalIsWithinTheTarget) {
 // track's stereo fixes learn its head top's height), then camera 0 is covered at 3.0 s and the person walks slowly
 // to about 1.1 m and stands. While camera 0's track is held (its pixel carried) and then lost, the nominal comes
 // from camera 1's live top pixel at the learnt height (NominalSource::kFixedHeight), which follows the person; the
-// last stereo point would not (session 18: with it as the held pair's nominal, 0.68 of these instances were within
-// issue 4's tolerance max(0.10 m, 5 %), +0.30 m while walking; with the live camera's ray, 0.93). The lower bound
+// last stereo point would not (session 18: with it as the held pair's nominal, 52 of these 75 instances were within
+// issue 4's tolerance max(0.10 m, 5 %), about +0.3 m while walking; with the live camera's ray, 70). The lower bound
 // stays at or below the simulator's exact distance throughout.
 TEST(PersonChainScenario, AfterOneCameraIsCoveredTheNominalFollowsTheOtherCamerasRay) {
   ScenarioRun run;
