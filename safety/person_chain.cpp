@@ -322,6 +322,52 @@ std::optional<PersonChain::BodyAxis> PersonChain::bearing_axis(const vision::Ste
   return ax;
 }
 
+// Nominal of a pair: the body axis through the stereo point (a held pair: the track's last measured point), minus
+// a typical body radius; for a measured pair the axis from the blobs' bearings (with the stature radius) and the
+// blobs' nearest body points. False when no nominal came out.
+bool PersonChain::axis_nominal(const vision::StereoMatch& m, const vision::StereoPoint& sp, bool held,
+                               DistanceInterval& nominal, NominalSource& source) noexcept {
+  bool have = false;
+  Eigen::Vector3d point = sp.point;
+  if (held) {
+    const TrackMemory* m0 = memory_for(0, static_cast<std::uint32_t>(candidates_[0][m.index0].id), false);
+    const TrackMemory* m1 = memory_for(1, static_cast<std::uint32_t>(candidates_[1][m.index1].id), false);
+    const TrackMemory* pm = nullptr;
+    for (const TrackMemory* mm : {m0, m1})
+      if (mm != nullptr && mm->has_prior && (pm == nullptr || mm->prior_t > pm->prior_t)) pm = mm;
+    if (pm != nullptr) {
+      point = pm->prior.nominal;
+      source = NominalSource::kLastFix;
+    }
+  }
+  double radius = cfg_.body_nominal_radius_m;
+  if (!held && cfg_.nominal_from_bearings) {
+    if (const auto ax = bearing_axis(m, sp)) {
+      point = ax->point;
+      radius = ax->radius;
+    }
+  }
+  vision::PositionInterval axis = sp.region;
+  axis.near = Eigen::Vector3d(point.x(), point.y(), std::min(cfg_.workspace.z_min_m, point.z()));
+  axis.far = point;
+  axis.nominal = point;
+  axis.radius = radius;
+  axis.near_radius = -1.0;
+  if (auto dn = min_distance(axis, pose_)) {
+    nominal = *dn;
+    have = true;
+  }
+  if (!held && cfg_.nominal_from_blob) {
+    const auto n0 = nearest_body_distance(0, m.index0, point, radius);
+    const auto n1 = nearest_body_distance(1, m.index1, point, radius);
+    if (n0 || n1) {
+      nominal.lower_m = std::min(n0.value_or(kInf), n1.value_or(kInf));
+      have = true;
+    }
+  }
+  return have;
+}
+
 double PersonChain::stature_radius(double h) const noexcept {
   // valid() does not order min_top_height_m against z_max_m: clamp's bounds are ordered here.
   const double hi = cfg_.workspace.z_max_m;
@@ -844,7 +890,6 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
     bool have_nominal = false;
     NominalSource source = NominalSource::kStereo;
     double nominal_height = 0.0;
-    bool live_single = false;  // the nominal is the measured camera's one-camera nominal (one pixel held)
     Eigen::Vector3d stereo_point(0, 0, 0);
     if (!m.parallel) {
       auto sp = vision::triangulate(rig_, {a.px, b.px}, {a.noise, b.noise}, cfg_.match.triangulation);
@@ -887,54 +932,13 @@ Expected<void, ChainErrc> PersonChain::process(const cv::Mat& bgr0, MonoTime t0,
           // The measured camera's ray at its track's learnt height follows the person; the last stereo point
           // does not (covered_camera: a person walking on while camera 0 is covered, last fix +0.12 m).
           if (have_single_nominal_ && single_nominal_source_ == NominalSource::kFixedHeight) {
-            live_single = true;
             nominal = single_nominal_;
             have_nominal = true;
             source = single_nominal_source_;
             nominal_height = single_nominal_height_;
           }
         }
-        Eigen::Vector3d nominal_point = sp->point;
-        if (held && !live_single) {
-          const TrackMemory* m0 = memory_for(0, static_cast<std::uint32_t>(a.id), false);
-          const TrackMemory* m1 = memory_for(1, static_cast<std::uint32_t>(b.id), false);
-          const TrackMemory* pm = nullptr;
-          for (const TrackMemory* mm : {m0, m1})
-            if (mm != nullptr && mm->has_prior && (pm == nullptr || mm->prior_t > pm->prior_t)) pm = mm;
-          if (pm != nullptr) {
-            nominal_point = pm->prior.nominal;
-            source = NominalSource::kLastFix;
-          }
-        }
-        // Nominal: the body axis through the point, minus a typical body radius.
-        double nominal_radius = cfg_.body_nominal_radius_m;
-        if (!held && cfg_.nominal_from_bearings) {
-          if (const auto ax = bearing_axis(m, *sp)) {
-            nominal_point = ax->point;
-            nominal_radius = ax->radius;
-          }
-        }
-        vision::PositionInterval axis = sp->region;
-        axis.near =
-            Eigen::Vector3d(nominal_point.x(), nominal_point.y(), std::min(cfg_.workspace.z_min_m, nominal_point.z()));
-        axis.far = nominal_point;
-        axis.nominal = nominal_point;
-        axis.radius = nominal_radius;
-        axis.near_radius = -1.0;
-        if (!live_single) {
-          if (auto dn = min_distance(axis, pose_)) {
-            nominal = *dn;
-            have_nominal = true;
-          }
-        }
-        if (!held && cfg_.nominal_from_blob) {
-          const auto n0 = nearest_body_distance(0, m.index0, nominal_point, nominal_radius);
-          const auto n1 = nearest_body_distance(1, m.index1, nominal_point, nominal_radius);
-          if (n0 || n1) {
-            nominal.lower_m = std::min(n0.value_or(kInf), n1.value_or(kInf));
-            have_nominal = true;
-          }
-        }
+        if (!have_nominal) have_nominal = axis_nominal(m, *sp, held, nominal, source);
         if (!held && !unsure) {
           remember_prior(0, a.id, located, t);
           remember_prior(1, b.id, located, t);

@@ -240,6 +240,9 @@ class PersonChain {
   // bearings meet inside the pair's stereo region.
   [[nodiscard]] std::optional<BodyAxis> bearing_axis(const vision::StereoMatch& m,
                                                      const vision::StereoPoint& sp) const noexcept;
+  // A pair's nominal from its body axis (see the definition); false when none came out.
+  [[nodiscard]] bool axis_nominal(const vision::StereoMatch& m, const vision::StereoPoint& sp, bool held,
+                                  DistanceInterval& nominal, NominalSource& source) noexcept;
   // Nominal body radius of a person whose head top is at height h (ChainConfig::nominal_radius_per_stature).
   [[nodiscard]] double stature_radius(double h) const noexcept;
   [[nodiscard]] TrackMemory* memory_for(std::size_t c, std::uint32_t id, bool create) noexcept;
